@@ -1,0 +1,315 @@
+"""Typed dataclass configs: recipe files, dotted command-line overrides, saving.
+
+Every command of dpkit is configured by one dataclass. Values come, in order of
+precedence, from the dataclass defaults, a YAML/JSON recipe (``--config FILE``)
+and dotted overrides on the command line (``--env.control_hz 10`` or
+``--env.control_hz=10``). Nothing in a config is ever executed: recipe files are
+read with ``yaml.safe_load`` and every value is checked against the field's type.
+
+Why not draccus or tyro: both were tried. draccus turns ``--obs state,rgb`` into a
+tuple of characters and answers a bad value with a traceback; tyro wants
+``--obs state rgb`` and builds a large argparse tree per command. What dpkit needs
+(strict unknown-key errors, comma lists, positional inputs, one-line errors) is a
+small, readable layer over :mod:`dataclasses`, so it lives here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
+
+import yaml
+
+
+class DpkitError(Exception):
+    """An error caused by the user's input; the CLI prints it as one line."""
+
+
+def _field_types(cls) -> dict[str, Any]:
+    return get_type_hints(cls)
+
+
+def _fmt(where: str) -> str:
+    return f"'{where}'" if where else "config"
+
+
+def _parse_scalar_text(text: str) -> Any:
+    """A command-line string read as YAML (numbers, booleans, null, lists)."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def coerce(tp: Any, value: Any, where: str = "") -> Any:
+    """Return ``value`` converted to type ``tp`` or raise :class:`DpkitError`."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin in (Union, types.UnionType):
+        options = get_args(tp)
+        if value is None or (isinstance(value, str) and value.lower() in ("none", "null")):
+            if type(None) in options:
+                return None
+        errors = []
+        for option in options:
+            if option is type(None):
+                continue
+            try:
+                return coerce(option, value, where)
+            except DpkitError as exc:
+                errors.append(str(exc))
+        raise DpkitError(errors[0] if errors else f"{_fmt(where)}: cannot be {value!r}")
+    if origin is Literal:
+        allowed = get_args(tp)
+        if value not in allowed:
+            raise DpkitError(f"{_fmt(where)}: {value!r} is not one of {', '.join(map(str, allowed))}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if isinstance(value, str):
+            value = _parse_scalar_text(value)
+        if not isinstance(value, dict):
+            raise DpkitError(f"{_fmt(where)}: expected a mapping, got {value!r}")
+        return from_dict(tp, value, where)
+    if origin in (tuple, list):
+        args = get_args(tp)
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                value = _parse_scalar_text(text)
+            elif text == "":
+                value = []
+            else:
+                value = [_parse_scalar_text(v.strip()) if args and args[0] is not str else v.strip()
+                         for v in text.split(",")]
+        if not isinstance(value, (list, tuple)):
+            value = [value]
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(value) != len(args):
+                raise DpkitError(f"{_fmt(where)}: expected {len(args)} values, got {len(value)}")
+            out = [coerce(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value))]
+        else:
+            item = args[0] if args else Any
+            out = [coerce(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if isinstance(value, str):
+            value = _parse_scalar_text(value)
+        if not isinstance(value, dict):
+            raise DpkitError(f"{_fmt(where)}: expected a mapping, got {value!r}")
+        kt, vt = get_args(tp) or (Any, Any)
+        return {coerce(kt, k, where): coerce(vt, v, f"{where}.{k}") for k, v in value.items()}
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "yes", "1", "on"):
+            return True
+        if isinstance(value, str) and value.lower() in ("false", "no", "0", "off"):
+            return False
+        if isinstance(value, int) and value in (0, 1):
+            return bool(value)
+        raise DpkitError(f"{_fmt(where)}: expected true/false, got {value!r}")
+    if tp is int:
+        if isinstance(value, bool):
+            raise DpkitError(f"{_fmt(where)}: expected an integer, got {value!r}")
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        try:
+            return int(str(value))
+        except ValueError:
+            raise DpkitError(f"{_fmt(where)}: expected an integer, got {value!r}") from None
+    if tp is float:
+        if isinstance(value, bool):
+            raise DpkitError(f"{_fmt(where)}: expected a number, got {value!r}")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise DpkitError(f"{_fmt(where)}: expected a number, got {value!r}") from None
+    if tp is str:
+        if isinstance(value, (dict, list)):
+            raise DpkitError(f"{_fmt(where)}: expected a string, got {value!r}")
+        return str(value)
+    if tp is type(None):
+        if value is None:
+            return None
+        raise DpkitError(f"{_fmt(where)}: expected null, got {value!r}")
+    return value
+
+
+def from_dict(cls, data: dict, where: str = ""):
+    """Build dataclass ``cls`` from a mapping; unknown keys are an error."""
+    hints = _field_types(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        key = f"{where}.{unknown[0]}" if where else unknown[0]
+        raise DpkitError(f"unknown config key '{key}' (known: {', '.join(sorted(names))})")
+    kwargs = {}
+    for name, value in data.items():
+        sub = f"{where}.{name}" if where else name
+        kwargs[name] = coerce(hints[name], value, sub)
+    obj = cls(**kwargs)
+    check = getattr(obj, "validate", None)
+    if callable(check):
+        check()
+    return obj
+
+
+def to_dict(cfg) -> dict:
+    """A plain, JSON/YAML-serialisable mapping of a dataclass config."""
+
+    def conv(v):
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        if isinstance(v, Path):
+            return str(v)
+        return v
+
+    return conv(cfg)
+
+
+def load_recipe(path: str | Path) -> dict:
+    """Read a YAML or JSON recipe file into a mapping (never executes anything)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DpkitError(f"recipe file not found: {path}")
+    try:
+        text = path.read_text()
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        first = str(exc).strip().splitlines()[0]
+        raise DpkitError(f"cannot parse recipe {path}: {first}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise DpkitError(f"recipe {path} must be a mapping at the top level")
+    return data
+
+
+def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node = tree
+    for part in parts[:-1]:
+        nxt = node.get(part)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[part] = nxt
+        node = nxt
+    node[parts[-1]] = value
+
+
+def merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _bool_path(cls, dotted: str) -> bool:
+    """Whether a dotted key names a bool field (so ``--flag`` alone means true)."""
+    node = cls
+    for part in dotted.split("."):
+        if not dataclasses.is_dataclass(node):
+            return False
+        hints = _field_types(node)
+        if part not in hints:
+            return False
+        node = hints[part]
+    return node is bool
+
+
+def parse_args(cls, argv: list[str], positional: str | None = None,
+               aliases: dict[str, str] | None = None, base: dict | None = None):
+    """Parse ``argv`` into dataclass ``cls``.
+
+    ``positional`` names the field that collects bare arguments (a list/tuple field
+    takes all of them, any other field exactly one). ``aliases`` maps a flag name
+    to a dotted field path, e.g. ``{"steps": "eval.steps"}``. ``base`` holds preset
+    values between the dataclass defaults and the recipe (e.g. a task variant).
+    """
+    aliases = aliases or {}
+    overrides: dict = {}
+    recipe: dict = {}
+    bare: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok.startswith("--") and len(tok) > 2:
+            key, eq, val = tok[2:].partition("=")
+            key = key.replace("-", "_")
+            key = aliases.get(key, key)
+            if not eq:
+                nxt = argv[i + 1] if i + 1 < len(argv) else None
+                if _bool_path(cls, key) and (nxt is None or nxt.startswith("--")
+                                             or nxt.lower() not in ("true", "false", "yes", "no", "1", "0")):
+                    val = "true"
+                elif nxt is None:
+                    raise DpkitError(f"option --{key} needs a value")
+                else:
+                    val = nxt
+                    i += 1
+            if key == "config":
+                recipe = merge(recipe, load_recipe(val))
+            else:
+                _set_dotted(overrides, key, val)
+        else:
+            bare.append(tok)
+        i += 1
+    data = merge(merge(base or {}, recipe), overrides)
+    if bare:
+        if positional is None:
+            raise DpkitError(f"unexpected argument '{bare[0]}'")
+        tp = _field_types(cls)[positional]
+        if get_origin(tp) in (list, tuple):
+            data[positional] = bare
+        elif len(bare) == 1:
+            data[positional] = bare[0]
+        else:
+            raise DpkitError(f"expected one {positional}, got {len(bare)}: {' '.join(bare)}")
+    return from_dict(cls, data)
+
+
+def save_config(cfg, path: str | Path) -> Path:
+    """Write the resolved config beside an output (YAML), atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    tmp.replace(path)
+    return path
+
+
+def help_text(cls, prefix: str = "") -> list[str]:
+    """One line per field: ``--dotted.name  type  default``."""
+    lines = []
+    hints = _field_types(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(tp):
+            lines.extend(help_text(tp, name + "."))
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
+            default = f.default_factory()  # type: ignore[misc]
+        else:
+            default = "(required)"
+        tname = getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+        lines.append(f"  --{name:<34} {tname:<24} {to_dict(default) if dataclasses.is_dataclass(default) else default}")
+    return lines

@@ -1,0 +1,1 @@
+"""Episode stores, training windows and data-quality scores."""

@@ -1,0 +1,277 @@
+"""The episode store: one continuous zarr array per modality plus episode ends (SPEC §3).
+
+Layout (zarr v3, a directory)::
+
+    DATA.zarr/
+      data/<key>            (N, ...)  every step of every episode, back to back
+      meta/episode_ends     (E,)      int64, exclusive end index of each episode
+      meta/<name>           (E,)      per-episode numbers (seed, strategy code, ...)
+      zarr.json             attributes: schema_version, env_config, recording, ...
+
+Appending an episode is a small transaction: a journal file naming the old
+lengths is written (atomically) before anything changes and removed after the
+episode is complete. A store opened for writing with a journal present was
+interrupted mid-append and is rolled back to the journal's lengths; opened for
+reading, the unfinished episode is simply not visible. zarr's local store writes
+each file atomically, so a SIGKILL at any moment leaves every completed episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zlib
+from pathlib import Path
+
+import numpy as np
+import zarr
+from zarr.storage import LocalStore
+
+from dpkit.config import DpkitError
+
+SCHEMA_VERSION = 1
+JOURNAL = "dpkit-append.json"
+IMAGE_CHUNK = 64
+LOWDIM_CHUNK = 8192
+
+
+def _atomic_write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def episode_checksum(arrays: dict[str, np.ndarray]) -> int:
+    """CRC32 over an episode's arrays in key order (detects silent corruption)."""
+    crc = 0
+    for key in sorted(arrays):
+        crc = zlib.crc32(np.ascontiguousarray(arrays[key]).tobytes(), crc)
+    return crc
+
+
+class EpisodeStore:
+    """A zarr episode store. Use :meth:`create` or :meth:`open`."""
+
+    def __init__(self, path: Path, group: zarr.Group, writable: bool):
+        self.path = path
+        self.group = group
+        self.writable = writable
+        self._committed: tuple[int, int] | None = None   # (steps, episodes) when a journal hides a tail
+        self._ends = np.asarray(group["meta/episode_ends"][:], dtype=np.int64)
+
+    # ------------------------------------------------------------ open/create
+    @classmethod
+    def create(cls, path: str | Path, attrs: dict, overwrite: bool = False) -> "EpisodeStore":
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise DpkitError(f"store already exists: {path}")
+        group = zarr.open_group(LocalStore(path), mode="w", zarr_format=3)
+        group.attrs.update({"schema_version": SCHEMA_VERSION, "format": "dpkit-episodes", **attrs})
+        group.create_group("data")
+        meta = group.create_group("meta")
+        meta.create_array("episode_ends", shape=(0,), chunks=(LOWDIM_CHUNK,), dtype="int64")
+        meta.create_array("episode_crc", shape=(0,), chunks=(LOWDIM_CHUNK,), dtype="int64")
+        return cls(path, group, writable=True)
+
+    @classmethod
+    def open(cls, path: str | Path, mode: str = "r", verify: bool = False) -> "EpisodeStore":
+        """Open and validate a store. ``mode`` is "r" or "a" (append)."""
+        path = Path(path)
+        if not (path / "zarr.json").is_file():
+            raise DpkitError(f"not a dpkit store (no zarr.json): {path}")
+        try:
+            group = zarr.open_group(LocalStore(path, read_only=(mode == "r")), mode="r" if mode == "r" else "r+")
+            attrs = dict(group.attrs)
+        except Exception as exc:  # zarr raises many types for broken metadata
+            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {_first_line(exc)}") from None
+        version = attrs.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise DpkitError(f"store {path} has schema version {version!r}; this dpkit reads version {SCHEMA_VERSION}")
+        try:
+            store = cls(path, group, writable=(mode != "r"))
+        except KeyError:
+            raise DpkitError(f"store {path} lacks meta/episode_ends") from None
+        except Exception as exc:
+            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {_first_line(exc)}") from None
+        journal = path / JOURNAL
+        if journal.exists():
+            try:
+                old = json.loads(journal.read_text())
+                steps, episodes = int(old["steps"]), int(old["episodes"])
+            except (ValueError, KeyError, TypeError):
+                raise DpkitError(f"store {path}: unreadable append journal {JOURNAL}") from None
+            if mode == "r":
+                store._committed = (steps, episodes)
+                store._ends = store._ends[:episodes]
+            else:
+                store._rollback(steps, episodes)
+        store.validate(verify=verify)
+        return store
+
+    # ------------------------------------------------------------ properties
+    @property
+    def attrs(self) -> dict:
+        return dict(self.group.attrs)
+
+    @property
+    def episode_ends(self) -> np.ndarray:
+        return self._ends
+
+    @property
+    def n_episodes(self) -> int:
+        return int(len(self._ends))
+
+    @property
+    def n_steps(self) -> int:
+        return int(self._ends[-1]) if len(self._ends) else 0
+
+    @property
+    def keys(self) -> list[str]:
+        return sorted(self.group["data"].array_keys())
+
+    @property
+    def meta_keys(self) -> list[str]:
+        return sorted(k for k in self.group["meta"].array_keys() if k not in ("episode_ends",))
+
+    def array(self, key: str) -> zarr.Array:
+        if key not in self.group["data"]:
+            raise DpkitError(f"store {self.path} has no data/{key} (it has: {', '.join(self.keys)})")
+        return self.group["data"][key]
+
+    def meta(self, name: str) -> np.ndarray:
+        return np.asarray(self.group["meta"][name][: self.n_episodes])
+
+    def episode_slice(self, i: int) -> slice:
+        if not 0 <= i < self.n_episodes:
+            raise IndexError(f"episode {i} out of range (0..{self.n_episodes - 1})")
+        start = int(self._ends[i - 1]) if i else 0
+        return slice(start, int(self._ends[i]))
+
+    def episode(self, i: int, keys: list[str] | None = None) -> dict[str, np.ndarray]:
+        sl = self.episode_slice(i)
+        return {k: np.asarray(self.array(k)[sl]) for k in (keys or self.keys)}
+
+    def load(self, keys: list[str] | None = None) -> dict[str, np.ndarray]:
+        """Whole arrays in memory (the committed part)."""
+        n = self.n_steps
+        return {k: np.asarray(self.array(k)[:n]) for k in (keys or self.keys)}
+
+    def lengths(self) -> np.ndarray:
+        return np.diff(np.concatenate([[0], self._ends]))
+
+    # ------------------------------------------------------------ validation
+    def validate(self, verify: bool = False) -> None:
+        """Check shapes, episode ends and finiteness; with ``verify`` also the
+        per-episode checksums of every array (images included)."""
+        ends = self._ends
+        where = f"store {self.path}"
+        if ends.ndim != 1:
+            raise DpkitError(f"{where}: meta/episode_ends must be 1-D")
+        if len(ends):
+            bad = np.nonzero(np.diff(np.concatenate([[0], ends])) <= 0)[0]
+            if len(bad):
+                raise DpkitError(f"{where}: meta/episode_ends not strictly increasing at index {int(bad[0])}")
+        n = self.n_steps
+        for key in self.keys:
+            arr = self.group["data"][key]
+            length = arr.shape[0]
+            if self._committed is None and length != n:
+                raise DpkitError(f"{where}: data/{key} has {length} rows but episode_ends says {n}")
+            if length < n:
+                raise DpkitError(f"{where}: data/{key} has {length} rows, fewer than the {n} committed")
+            if np.issubdtype(arr.dtype, np.floating):
+                try:
+                    values = np.asarray(arr[:n])
+                except Exception as exc:
+                    raise DpkitError(f"{where}: cannot read data/{key}: {_first_line(exc)}") from None
+                finite = np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+                if not finite.all():
+                    idx = int(np.nonzero(~finite)[0][0])
+                    raise DpkitError(f"{where}: data/{key} has NaN/inf at index {idx}")
+        for name in self.group["meta"].array_keys():
+            if self.group["meta"][name].shape[0] < self.n_episodes:
+                raise DpkitError(f"{where}: meta/{name} shorter than the number of episodes")
+        if verify:
+            crcs = self.meta("episode_crc")
+            for i in range(self.n_episodes):
+                try:
+                    ep = self.episode(i)
+                except Exception as exc:
+                    raise DpkitError(f"{where}: cannot read episode {i}: {_first_line(exc)}") from None
+                if episode_checksum(ep) != int(crcs[i]):
+                    raise DpkitError(f"{where}: episode {i} fails its checksum (corrupted data)")
+
+    # ------------------------------------------------------------ writing
+    def append_episode(self, arrays: dict[str, np.ndarray], meta: dict[str, float] | None = None) -> int:
+        """Append one episode atomically; returns its index."""
+        if not self.writable:
+            raise DpkitError(f"store {self.path} is open read-only")
+        lengths = {len(v) for v in arrays.values()}
+        if len(lengths) != 1 or 0 in lengths:
+            raise DpkitError("an episode needs arrays of one common, non-zero length")
+        T = lengths.pop()
+        existing = set(self.keys)
+        if existing and set(arrays) != existing:
+            raise DpkitError(f"episode keys {sorted(arrays)} differ from the store's {sorted(existing)}")
+        for key, value in arrays.items():
+            value = np.asarray(value)
+            if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
+                raise DpkitError(f"episode array {key} contains NaN/inf")
+        meta = dict(meta or {})
+        meta["episode_crc"] = episode_checksum(arrays)
+        steps, episodes = self.n_steps, self.n_episodes
+        _atomic_write_json(self.path / JOURNAL, {"steps": steps, "episodes": episodes})
+        data = self.group["data"]
+        for key, value in arrays.items():
+            value = np.asarray(value)
+            if key not in data:
+                chunk = IMAGE_CHUNK if value.ndim >= 3 else LOWDIM_CHUNK
+                data.create_array(key, shape=(0, *value.shape[1:]), chunks=(chunk, *value.shape[1:]),
+                                  dtype=value.dtype)
+            arr = data[key]
+            if arr.shape[1:] != value.shape[1:] or arr.dtype != value.dtype:
+                self._rollback(steps, episodes)
+                raise DpkitError(f"data/{key}: episode has shape {value.shape[1:]} {value.dtype}, "
+                                 f"store has {arr.shape[1:]} {arr.dtype}")
+            arr.resize((steps + T, *arr.shape[1:]))
+            arr[steps:steps + T] = value
+        mgroup = self.group["meta"]
+        for name, value in meta.items():
+            if name not in mgroup:
+                mgroup.create_array(name, shape=(episodes,), chunks=(LOWDIM_CHUNK,),
+                                    dtype="float64" if isinstance(value, float) else "int64")
+            marr = mgroup[name]
+            marr.resize((episodes + 1,))
+            marr[episodes] = value
+        ends = mgroup["episode_ends"]
+        ends.resize((episodes + 1,))
+        ends[episodes] = steps + T
+        (self.path / JOURNAL).unlink()
+        self._ends = np.append(self._ends, steps + T)
+        return episodes
+
+    def update_attrs(self, **attrs) -> None:
+        self.group.attrs.update(attrs)
+
+    def _rollback(self, steps: int, episodes: int) -> None:
+        """Undo an interrupted append: cut every array back to the old lengths."""
+        for key in self.group["data"].array_keys():
+            arr = self.group["data"][key]
+            if arr.shape[0] > steps:
+                arr.resize((steps, *arr.shape[1:]))
+        for name in self.group["meta"].array_keys():
+            arr = self.group["meta"][name]
+            if arr.shape[0] > episodes:
+                arr.resize((episodes,))
+        self._ends = np.asarray(self.group["meta/episode_ends"][:], dtype=np.int64)
+        journal = self.path / JOURNAL
+        if journal.exists():
+            journal.unlink()
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

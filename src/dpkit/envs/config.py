@@ -1,0 +1,103 @@
+"""Configuration of the push-cube task (SPEC §2)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dpkit.config import DpkitError
+
+OBS_MODES = ("state", "rgb", "seg", "wrist")
+ACTION_MODES = ("ee_abs", "ee_rel", "joints")
+LATENCY_MODES = ("none", "measured", "fixed")
+IMAGE_KEYS = ("rgb", "seg", "wrist")
+
+
+@dataclass
+class PushCubeConfig:
+    """The push-cube task. Defaults reproduce the seed's standard task.
+
+    Lengths in metres, times in seconds, angles in radians. The low-dimensional
+    observations (``ee_pos``, ``cube_pose``, ``joints``) are always returned; ``obs``
+    chooses which camera images are rendered in addition.
+    """
+
+    obs: tuple[str, ...] = ("state",)
+    action_mode: str = "ee_rel"
+    control_hz: float = 20.0
+    physics_hz: float = 240.0
+    max_steps: int = 240
+    # Time-critical variant: a limit on simulated time; policy latency charged to it.
+    time_limit_s: float | None = None
+    latency: str = "none"
+    fixed_latency_s: float = 0.0
+    # Scene.
+    start_x: tuple[float, float] = (0.28, 0.40)
+    start_y: tuple[float, float] = (-0.35, 0.35)
+    target: tuple[float, float] = (0.60, 0.0)
+    success_radius: float = 0.02
+    cube_size: float = 0.05
+    cube_mass: float = 0.2
+    cube_friction: float = 0.5
+    table_friction: float = 0.5
+    cube_color: tuple[float, float, float] = (0.85, 0.1, 0.1)
+    table_color: tuple[float, float, float] = (0.55, 0.45, 0.35)
+    target_color: tuple[float, float, float] = (0.1, 0.8, 0.1)
+    # Robot.
+    ee_height: float = 0.025
+    ee_start: tuple[float, float] = (0.20, 0.0)
+    workspace_x: tuple[float, float] = (0.15, 0.75)
+    workspace_y: tuple[float, float] = (-0.45, 0.45)
+    max_ee_step: float = 0.03
+    # Cameras.
+    image_size: int = 96
+    render_size: int = 256
+    camera_eye: tuple[float, float, float] = (1.05, 0.0, 0.75)
+    camera_target: tuple[float, float, float] = (0.45, 0.0, 0.0)
+    camera_fov: float = 55.0
+
+    def validate(self) -> None:
+        for mode in self.obs:
+            if mode not in OBS_MODES:
+                raise DpkitError(f"unknown observation mode '{mode}' (known: {', '.join(OBS_MODES)})")
+        if self.action_mode not in ACTION_MODES:
+            raise DpkitError(
+                f"unknown action mode '{self.action_mode}' (known: {', '.join(ACTION_MODES)})")
+        if self.latency not in LATENCY_MODES:
+            raise DpkitError(f"unknown latency mode '{self.latency}' (known: {', '.join(LATENCY_MODES)})")
+        ratio = self.physics_hz / self.control_hz
+        if self.control_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+            raise DpkitError("physics_hz must be a positive multiple of control_hz")
+        if self.max_steps < 1:
+            raise DpkitError("max_steps must be at least 1")
+        if self.image_size < 16:
+            raise DpkitError("image_size must be at least 16")
+        for name in ("start_x", "start_y", "workspace_x", "workspace_y"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise DpkitError(f"{name}: low {lo} above high {hi}")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.physics_hz / self.control_hz))
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.control_hz
+
+    @property
+    def image_keys(self) -> tuple[str, ...]:
+        return tuple(k for k in IMAGE_KEYS if k in self.obs)
+
+    @property
+    def action_dim(self) -> int:
+        return 7 if self.action_mode == "joints" else 2
+
+
+def time_critical_config(**overrides) -> PushCubeConfig:
+    """The seed's time-critical variant (§5.5.5): 5 s of simulated time,
+    joint-angle actions, policy latency charged to the clock."""
+    base = dict(time_limit_s=5.0, action_mode="joints", latency="measured")
+    base.update(overrides)
+    cfg = PushCubeConfig(**base)
+    cfg.validate()
+    return cfg

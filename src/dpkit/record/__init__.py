@@ -1,0 +1,1 @@
+"""Demonstrations: scripted experts, human teleoperation and the recorder."""

@@ -1,0 +1,194 @@
+"""``dpkit record``: run demonstrations in the sim and append them to a store.
+
+Scripted experts run in parallel worker processes, one env each; episode ``i``
+always gets the seed ``episode_seed(seed, i)`` and results are appended in episode
+order, so the store does not depend on the number of workers. Only successful
+demonstrations are kept unless ``keep_failed`` is set.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dpkit.config import DpkitError, save_config, to_dict
+from dpkit.data.store import EpisodeStore
+from dpkit.envs.config import PushCubeConfig
+from dpkit.eval.stats import wilson_interval
+from dpkit.record.grid import GridExpert
+from dpkit.record.smooth import SmoothExpert
+
+SCRIPTED = ("smooth", "grid", "fast")
+TELEOP = ("teleop-sliders", "teleop-mouse")
+STRATEGIES = ("direct", "forward_sideways", "sideways_forward", "teleop")
+VARIANTS = ("push", "time-critical")
+TIME_CRITICAL_BASE = {"expert": "fast",
+                      "env": {"time_limit_s": 5.0, "action_mode": "joints", "latency": "measured"}}
+
+
+@dataclass
+class RecordConfig:
+    """Record demonstrations into a zarr store (appends when it exists)."""
+
+    out: str = ""
+    expert: str = "smooth"
+    episodes: int = 10
+    obs: tuple[str, ...] = ("state",)
+    seed: int = 0
+    workers: int = 0            # 0: one per CPU core
+    keep_failed: bool = False
+    variant: str = "push"       # push | time-critical (sets the env defaults below)
+    env: PushCubeConfig = field(default_factory=PushCubeConfig)
+
+    def validate(self) -> None:
+        if not self.out:
+            raise DpkitError("record needs --out DATA.zarr")
+        if self.expert not in SCRIPTED + TELEOP:
+            raise DpkitError(f"unknown expert '{self.expert}' (known: {', '.join(SCRIPTED + TELEOP)})")
+        if self.variant not in VARIANTS:
+            raise DpkitError(f"unknown variant '{self.variant}' (known: {', '.join(VARIANTS)})")
+        if self.episodes < 1:
+            raise DpkitError("--episodes must be at least 1")
+        self.env.obs = tuple(self.obs)
+        self.env.validate()
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """The seed of attempt ``index`` of a recording seeded with ``seed``."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
+    if name == "smooth":
+        return SmoothExpert(cfg, rng)
+    if name == "fast":
+        return SmoothExpert(cfg, rng, fast=True)
+    if name == "grid":
+        return GridExpert(cfg, rng)
+    raise DpkitError(f"'{name}' is not a scripted expert")
+
+
+def run_expert_episode(env, expert_name: str, seed: int) -> tuple[dict[str, np.ndarray], dict]:
+    """One episode of a scripted expert; returns the step arrays and episode facts."""
+    rng = np.random.default_rng(seed)
+    obs, info = env.reset(seed=seed)
+    expert = make_expert(expert_name, env.cfg, rng)
+    expert.reset(obs)
+    steps: dict[str, list] = {}
+    for _ in range(env.cfg.max_steps):
+        target = expert.act(obs)
+        action = env.ee_target_to_action(target)
+        for key, value in obs.items():
+            steps.setdefault(key, []).append(value)
+        steps.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
+        steps.setdefault("ee_target", []).append(np.asarray(target, dtype=np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    arrays = {k: np.stack(v) for k, v in steps.items()}
+    facts = {"success": bool(info["is_success"]), "steps": int(info["steps"]),
+             "sim_time": float(info["sim_time"]), "strategy": expert.strategy,
+             "events": list(getattr(expert, "events", []))}
+    return arrays, facts
+
+
+# Worker processes keep one env for all their episodes.
+_WORKER_ENV = None
+_WORKER_ERROR: str | None = None
+
+
+def _worker_init(env_cfg: dict) -> None:
+    # An exception escaping a Pool initializer makes the pool respawn workers
+    # forever; keep it and report it with the first job instead.
+    global _WORKER_ENV, _WORKER_ERROR
+    try:
+        from dpkit.config import from_dict
+        from dpkit.envs.push_cube import PushCubeEnv
+        _WORKER_ENV = PushCubeEnv(from_dict(PushCubeConfig, env_cfg))
+    except Exception as exc:  # noqa: BLE001 - re-raised in _worker_run
+        _WORKER_ERROR = f"{type(exc).__name__}: {exc}"
+
+
+def _worker_run(job: tuple[str, int, int]):
+    if _WORKER_ERROR is not None:
+        raise RuntimeError(f"recording worker failed to start: {_WORKER_ERROR}")
+    expert, seed, index = job
+    arrays, facts = run_expert_episode(_WORKER_ENV, expert, seed)
+    return index, seed, arrays, facts
+
+
+def _open_or_create(cfg: RecordConfig) -> EpisodeStore:
+    path = cfg.out
+    attrs = {"env_config": to_dict(cfg.env), "action_mode": cfg.env.action_mode,
+             "strategy_names": list(STRATEGIES), "attempts": 0, "recordings": []}
+    if os.path.exists(path):
+        store = EpisodeStore.open(path, mode="a")
+        old = store.attrs.get("env_config", {})
+        if old != to_dict(cfg.env):
+            diff = sorted(k for k in set(old) | set(to_dict(cfg.env)) if old.get(k) != to_dict(cfg.env).get(k))
+            raise DpkitError(f"cannot append to {path}: its env config differs in {', '.join(diff)}")
+        return store
+    return EpisodeStore.create(path, attrs)
+
+
+def _episode_meta(seed: int, facts: dict) -> dict:
+    events = facts["events"]
+    return {"seed": int(seed), "success": int(facts["success"]), "steps": int(facts["steps"]),
+            "strategy": STRATEGIES.index(facts["strategy"]),
+            "nudge": int("nudge" in events), "overshoot": int("overshoot" in events)}
+
+
+def record(cfg: RecordConfig, progress: bool = True) -> dict:
+    """Record ``cfg.episodes`` attempts and return a summary."""
+    from tqdm import tqdm
+
+    if cfg.expert in TELEOP:
+        from dpkit.record.teleop import record_teleop
+        return record_teleop(cfg)
+    store = _open_or_create(cfg)
+    start = int(store.attrs.get("attempts", 0))
+    jobs = [(cfg.expert, episode_seed(cfg.seed, start + i), start + i) for i in range(cfg.episodes)]
+    workers = cfg.workers or os.cpu_count() or 1
+    workers = max(1, min(workers, cfg.episodes))
+    counts = {s: 0 for s in STRATEGIES}
+    kept = succeeded = 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=len(jobs), desc=f"record {cfg.expert}", unit="ep", disable=not progress)
+
+    def consume(result):
+        nonlocal kept, succeeded
+        index, seed, arrays, facts = result
+        succeeded += facts["success"]
+        counts[facts["strategy"]] += 1
+        if facts["success"] or cfg.keep_failed:
+            store.append_episode(arrays, _episode_meta(seed, facts))
+            kept += 1
+        bar.update(1)
+        bar.set_postfix(success=f"{succeeded}/{bar.n}")
+
+    env_dict = to_dict(cfg.env)
+    if workers == 1:
+        _worker_init(env_dict)
+        for job in jobs:
+            consume(_worker_run(job))
+    else:
+        ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_worker_init, initargs=(env_dict,)) as pool:
+            for result in pool.imap(_worker_run, jobs, chunksize=1):
+                consume(result)
+    bar.close()
+    elapsed = time.perf_counter() - t0
+    lo, hi = wilson_interval(succeeded, len(jobs))
+    session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": len(jobs),
+               "successes": succeeded, "kept": kept, "strategies": counts}
+    recordings = list(store.attrs.get("recordings", [])) + [session]
+    store.update_attrs(attempts=start + len(jobs), recordings=recordings)
+    save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
+    return {"store": cfg.out, "attempts": len(jobs), "successes": succeeded,
+            "success_rate": succeeded / len(jobs), "ci95": [lo, hi], "kept": kept,
+            "episodes_in_store": store.n_episodes, "steps_in_store": store.n_steps,
+            "strategies": counts, "seconds": elapsed}
