@@ -92,24 +92,30 @@ class EpisodeStore:
             raise DpkitError(f"store {path} has schema version {version!r}; this dpkit reads version {SCHEMA_VERSION}")
         try:
             store = cls(path, group, writable=(mode != "r"))
-        except KeyError:
-            raise DpkitError(f"store {path} lacks meta/episode_ends") from None
-        except Exception as exc:
+            store._apply_journal(mode)
+            store.validate(verify=verify)
+        except DpkitError:
+            raise
+        except KeyError as exc:
+            raise DpkitError(f"store {path} lacks {exc}") from None
+        except Exception as exc:  # broken metadata or chunks: zarr/json/codec errors
             raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {_first_line(exc)}") from None
-        journal = path / JOURNAL
-        if journal.exists():
-            try:
-                old = json.loads(journal.read_text())
-                steps, episodes = int(old["steps"]), int(old["episodes"])
-            except (ValueError, KeyError, TypeError):
-                raise DpkitError(f"store {path}: unreadable append journal {JOURNAL}") from None
-            if mode == "r":
-                store._committed = (steps, episodes)
-                store._ends = store._ends[:episodes]
-            else:
-                store._rollback(steps, episodes)
-        store.validate(verify=verify)
         return store
+
+    def _apply_journal(self, mode: str) -> None:
+        journal = self.path / JOURNAL
+        if not journal.exists():
+            return
+        try:
+            old = json.loads(journal.read_text())
+            steps, episodes = int(old["steps"]), int(old["episodes"])
+        except (ValueError, KeyError, TypeError):
+            raise DpkitError(f"store {self.path}: unreadable append journal {JOURNAL}") from None
+        if mode == "r":
+            self._committed = (steps, episodes)
+            self._ends = self._ends[:episodes]
+        else:
+            self._rollback(steps, episodes)
 
     # ------------------------------------------------------------ properties
     @property
@@ -182,7 +188,7 @@ class EpisodeStore:
                 raise DpkitError(f"{where}: data/{key} has {length} rows but episode_ends says {n}")
             if length < n:
                 raise DpkitError(f"{where}: data/{key} has {length} rows, fewer than the {n} committed")
-            if np.issubdtype(arr.dtype, np.floating):
+            if np.issubdtype(arr.dtype, np.floating) and n > 0:
                 try:
                     values = np.asarray(arr[:n])
                 except Exception as exc:
@@ -239,6 +245,9 @@ class EpisodeStore:
             arr.resize((steps + T, *arr.shape[1:]))
             arr[steps:steps + T] = value
         mgroup = self.group["meta"]
+        for name in mgroup.array_keys():        # meta the caller did not give: -1 / NaN
+            if name not in meta and name != "episode_ends":
+                meta[name] = float("nan") if np.issubdtype(mgroup[name].dtype, np.floating) else -1
         for name, value in meta.items():
             if name not in mgroup:
                 mgroup.create_array(name, shape=(episodes,), chunks=(LOWDIM_CHUNK,),

@@ -39,7 +39,7 @@ class PushCubeEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, config: PushCubeConfig | None = None, render_mode: str | None = "rgb_array",
-                 **overrides):
+                 gui: bool = False, **overrides):
         cfg = config or PushCubeConfig()
         if overrides:
             from dataclasses import replace
@@ -48,7 +48,7 @@ class PushCubeEnv(gym.Env):
         self.cfg = cfg
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=cfg.control_hz)
-        self.c = connect()
+        self.c = connect(p.GUI if gui else None)
         self.robot = None
         self._build_world()
         ex, ey = cfg.ee_start

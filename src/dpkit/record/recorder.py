@@ -143,7 +143,13 @@ def _episode_meta(seed: int, facts: dict) -> dict:
 
 
 def record(cfg: RecordConfig, progress: bool = True) -> dict:
-    """Record ``cfg.episodes`` attempts and return a summary."""
+    """Add ``cfg.episodes`` episodes to the store and return a summary.
+
+    Without ``keep_failed`` attempts go on until that many were successful (in
+    rounds of the missing number, so the kept episodes are the first successes
+    in attempt order whatever the number of workers); with it, exactly
+    ``cfg.episodes`` attempts are made and all are stored.
+    """
     from tqdm import tqdm
 
     if cfg.expert in TELEOP:
@@ -151,44 +157,49 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
         return record_teleop(cfg)
     store = _open_or_create(cfg)
     start = int(store.attrs.get("attempts", 0))
-    jobs = [(cfg.expert, episode_seed(cfg.seed, start + i), start + i) for i in range(cfg.episodes)]
-    workers = cfg.workers or os.cpu_count() or 1
-    workers = max(1, min(workers, cfg.episodes))
+    workers = max(1, cfg.workers or os.cpu_count() or 1)
+    max_attempts = 3 * cfg.episodes + 20
     counts = {s: 0 for s in STRATEGIES}
-    kept = succeeded = 0
+    attempts = kept = succeeded = 0
     t0 = time.perf_counter()
-    bar = tqdm(total=len(jobs), desc=f"record {cfg.expert}", unit="ep", disable=not progress)
-
-    def consume(result):
-        nonlocal kept, succeeded
-        index, seed, arrays, facts = result
-        succeeded += facts["success"]
-        counts[facts["strategy"]] += 1
-        if facts["success"] or cfg.keep_failed:
-            store.append_episode(arrays, _episode_meta(seed, facts))
-            kept += 1
-        bar.update(1)
-        bar.set_postfix(success=f"{succeeded}/{bar.n}")
-
+    bar = tqdm(total=cfg.episodes, desc=f"record {cfg.expert}", unit="ep", disable=not progress)
     env_dict = to_dict(cfg.env)
-    if workers == 1:
-        _worker_init(env_dict)
-        for job in jobs:
-            consume(_worker_run(job))
-    else:
+    pool = None
+    if workers > 1:
         ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_worker_init, initargs=(env_dict,)) as pool:
-            for result in pool.imap(_worker_run, jobs, chunksize=1):
-                consume(result)
-    bar.close()
-    elapsed = time.perf_counter() - t0
-    lo, hi = wilson_interval(succeeded, len(jobs))
-    session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": len(jobs),
-               "successes": succeeded, "kept": kept, "strategies": counts}
-    recordings = list(store.attrs.get("recordings", [])) + [session]
-    store.update_attrs(attempts=start + len(jobs), recordings=recordings)
-    save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
-    return {"store": cfg.out, "attempts": len(jobs), "successes": succeeded,
-            "success_rate": succeeded / len(jobs), "ci95": [lo, hi], "kept": kept,
+        pool = ctx.Pool(workers, initializer=_worker_init, initargs=(env_dict,))
+    else:
+        _worker_init(env_dict)
+    try:
+        while kept < cfg.episodes and attempts < max_attempts:
+            n = min(cfg.episodes - kept, max_attempts - attempts)
+            jobs = [(cfg.expert, episode_seed(cfg.seed, start + attempts + i), start + attempts + i)
+                    for i in range(n)]
+            results = pool.imap(_worker_run, jobs, chunksize=1) if pool else map(_worker_run, jobs)
+            for index, seed, arrays, facts in results:
+                attempts += 1
+                succeeded += facts["success"]
+                counts[facts["strategy"]] += 1
+                if (facts["success"] or cfg.keep_failed) and kept < cfg.episodes:
+                    store.append_episode(arrays, _episode_meta(seed, facts))
+                    kept += 1
+                    bar.update(1)
+                bar.set_postfix(success=f"{succeeded}/{attempts}")
+    finally:
+        if pool is not None:
+            pool.terminate()
+        bar.close()
+        # Sessions are logged even when interrupted: the store holds what was appended.
+        lo, hi = wilson_interval(succeeded, attempts)
+        session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
+                   "successes": succeeded, "kept": kept, "strategies": counts}
+        recordings = list(store.attrs.get("recordings", [])) + [session]
+        store.update_attrs(attempts=start + attempts, recordings=recordings)
+        save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
+    if kept < cfg.episodes:
+        raise DpkitError(f"expert '{cfg.expert}' succeeded only {succeeded} times in {attempts} attempts; "
+                         f"stored {kept} of {cfg.episodes} episodes")
+    return {"store": cfg.out, "attempts": attempts, "successes": succeeded,
+            "success_rate": succeeded / max(attempts, 1), "ci95": [lo, hi], "kept": kept,
             "episodes_in_store": store.n_episodes, "steps_in_store": store.n_steps,
-            "strategies": counts, "seconds": elapsed}
+            "strategies": counts, "seconds": time.perf_counter() - t0}

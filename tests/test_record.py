@@ -1,0 +1,116 @@
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from dpkit.data.store import EpisodeStore
+from dpkit.envs import PushCubeConfig
+from dpkit.record.grid import GridExpert
+from dpkit.record.recorder import RecordConfig, episode_seed, record, run_expert_episode
+from dpkit.record.smooth import SmoothExpert
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        h.update(str(f.relative_to(path)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def test_same_seed_same_store_whatever_the_workers(tmp_path):
+    a, b = tmp_path / "a.zarr", tmp_path / "b.zarr"
+    record(RecordConfig(out=str(a), episodes=4, seed=7, workers=1), progress=False)
+    record(RecordConfig(out=str(b), episodes=4, seed=7, workers=2), progress=False)
+    for p in (a, b):
+        (p / "record_config.yaml").unlink()
+    assert _digest(a) == _digest(b)
+
+
+def test_append_continues_attempts_and_keep_failed(tmp_path):
+    path = tmp_path / "s.zarr"
+    cfg = RecordConfig(out=str(path), episodes=2, seed=1, workers=1, env=PushCubeConfig(max_steps=30))
+    cfg.keep_failed = True
+    s1 = record(cfg, progress=False)          # 30 steps are too few: failures kept
+    assert s1["attempts"] == 2 and s1["kept"] == 2
+    s2 = record(cfg, progress=False)
+    store = EpisodeStore.open(path)
+    assert store.n_episodes == 4 and store.attrs["attempts"] == 4
+    seeds = store.meta("seed").tolist()
+    assert seeds == [episode_seed(1, i) for i in range(4)]    # appended attempts continue the sequence
+    assert s2["episodes_in_store"] == 4
+
+
+def test_experts_succeed_and_store_keys(env):
+    for name in ("smooth", "grid"):
+        arrays, facts = run_expert_episode(env, name, seed=episode_seed(0, 0))
+        assert facts["success"], name
+        assert set(arrays) >= {"ee_pos", "cube_pose", "joints", "action", "ee_target"}
+        assert len(arrays["action"]) == facts["steps"]
+
+
+def test_both_push_strategies_are_chosen():
+    cfg = PushCubeConfig()
+    for cls in (SmoothExpert, GridExpert):
+        seen = set()
+        for i in range(40):
+            rng = np.random.default_rng(i)
+            y = rng.uniform(0.1, 0.35) * rng.choice([-1, 1])
+            ex = cls(cfg, rng)
+            ex.reset({"ee_pos": np.array([0.2, 0.0]), "cube_pose": np.array([0.33, y, 0.0])})
+            seen.add(ex.strategy)
+        assert {"forward_sideways", "sideways_forward"} <= seen, cls
+
+
+def test_cli_record_and_info_json(tmp_path, capsys):
+    path = tmp_path / "c.zarr"
+    code, out, err = run_cli(["record", "--out", str(path), "--episodes", "2", "--workers", "1"], capsys)
+    assert code == 0 and "successful" in out
+    code, out, _ = run_cli(["info", str(path), "--json"], capsys)
+    info = json.loads(out)
+    assert code == 0 and info["episodes"] == 2 and info["steps"] > 0
+    assert (path / "record_config.yaml").is_file()
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--obs", "state,depth"], "unknown observation mode 'depth'"),
+    (["--env.action_mode", "torque"], "unknown action mode 'torque'"),
+    (["--expert", "wizard"], "unknown expert 'wizard'"),
+    (["--episodes", "lots"], "expected an integer"),
+])
+def test_cli_bad_input_is_one_line_and_store_unchanged(tmp_path, capsys, argv, needle):
+    path = tmp_path / "s.zarr"
+    run_cli(["record", "--out", str(path), "--episodes", "1", "--workers", "1"], capsys)
+    before = _digest(path)
+    code, out, err = run_cli(["record", "--out", str(path), *argv], capsys)
+    assert code == 2 and needle in err
+    assert len(err.strip().splitlines()) == 1
+    assert _digest(path) == before
+
+
+def test_cli_refuses_bad_stores(tmp_path, capsys):
+    path = tmp_path / "s.zarr"
+    run_cli(["record", "--out", str(path), "--episodes", "1", "--workers", "1"], capsys)
+    meta = json.loads((path / "zarr.json").read_text())
+    meta["attributes"]["schema_version"] = 0
+    (path / "zarr.json").write_text(json.dumps(meta))
+    before = _digest(path)
+    for cmd in (["info", str(path)], ["record", "--out", str(path), "--episodes", "1"]):
+        code, _, err = run_cli(cmd, capsys)
+        assert code == 2 and "schema version 0" in err and len(err.strip().splitlines()) == 1
+    assert _digest(path) == before
+    store2 = tmp_path / "nan.zarr"
+    run_cli(["record", "--out", str(store2), "--episodes", "1", "--workers", "1"], capsys)
+    s = EpisodeStore.open(store2, mode="a")
+    s.array("ee_pos")[3] = np.array([np.nan, 0.0], dtype=np.float32)
+    before = _digest(store2)
+    code, _, err = run_cli(["info", str(store2)], capsys)
+    assert code == 2 and "data/ee_pos has NaN/inf at index 3" in err
+    code, _, err = run_cli(["record", "--out", str(store2), "--episodes", "1"], capsys)
+    assert code == 2 and _digest(store2) == before
+    (store2 / "data" / "ee_pos" / "zarr.json").write_text("garbage")
+    code, _, err = run_cli(["info", str(store2)], capsys)
+    assert code == 2 and "cannot read" in err and len(err.strip().splitlines()) == 1
