@@ -1,0 +1,109 @@
+"""Write a new store without the worst-scoring episodes (seed thesis §5.3.1, 2a).
+
+The source store is opened read-only and never changed. The new store is built
+in a temporary folder beside the target and renamed into place when complete, so
+an interrupted filter leaves no half-written store under the target name.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from dpkit.config import DpkitError, to_dict
+from dpkit.data.quality import SCORES, QualityConfig, score_store
+from dpkit.data.store import EpisodeStore
+
+_PERCENT = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*%\s*$")
+
+
+def parse_drop(text: str | float | int, n_episodes: int) -> int:
+    """How many episodes ``--drop-worst`` asks to drop.
+
+    ``"10%"``: a percentage of the episodes; ``"0.1"`` (a number below 1): a
+    fraction; ``"10"`` (a whole number, 1 or more): that many episodes. A share is
+    rounded to the nearest whole episode (halves up): 10 % of 199 is 20.
+    """
+    raw = str(text).strip()
+    m = _PERCENT.match(raw)
+    if m:
+        share = float(m.group(1)) / 100.0
+        if share > 1.0:
+            raise DpkitError(f"--drop-worst {raw}: more than 100 %")
+        return int(math.floor(share * n_episodes + 0.5))
+    try:
+        value = float(raw)
+    except ValueError:
+        raise DpkitError(f"--drop-worst '{raw}': expected a percentage (10%), a fraction (0.1) "
+                         f"or a number of episodes (10)") from None
+    if not math.isfinite(value) or value < 0:
+        raise DpkitError(f"--drop-worst '{raw}': must be a non-negative amount")
+    if value < 1.0:
+        return int(math.floor(value * n_episodes + 0.5))
+    if not value.is_integer():
+        raise DpkitError(f"--drop-worst '{raw}': a number of episodes must be whole "
+                         f"(write {raw}% for a percentage)")
+    return int(value)
+
+
+def worst(scores: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` lowest scores; among equal scores the earlier episode goes first."""
+    order = np.argsort(np.asarray(scores, dtype=np.float64), kind="stable")
+    return np.sort(order[:k])
+
+
+def filter_store(source: str | Path, out: str | Path, by: str, drop_worst: str,
+                 cfg: QualityConfig | None = None, progress: bool = True) -> dict:
+    """Copy ``source`` to ``out`` without the ``drop_worst`` episodes scoring lowest in ``by``."""
+    from tqdm import tqdm
+
+    cfg = cfg or QualityConfig()
+    if by not in SCORES:
+        raise DpkitError(f"--by '{by}' is not one of {', '.join(SCORES)}")
+    src_path, out_path = Path(source), Path(out)
+    if out_path.exists():
+        raise DpkitError(f"output {out_path} already exists (filter never overwrites)")
+    if out_path.resolve() == src_path.resolve():
+        raise DpkitError("--out must differ from the source store")
+    src = EpisodeStore.open(src_path, mode="r")
+    E = src.n_episodes
+    if E == 0:
+        raise DpkitError(f"store {src_path} has no episodes to filter")
+    k = parse_drop(drop_worst, E)
+    if k >= E:
+        raise DpkitError(f"--drop-worst {drop_worst} would drop {k} of {E} episodes, leaving none")
+    result = score_store(src, cfg)
+    scores = np.array([ep[by] for ep in result.episodes])
+    dropped = worst(scores, k)
+    keep = np.setdiff1d(np.arange(E), dropped)
+    attrs = {k2: v for k2, v in src.attrs.items() if k2 not in ("schema_version", "format")}
+    note = {"source": str(src_path.resolve()), "by": by, "drop_worst": str(drop_worst),
+            "source_episodes": E, "dropped": [int(i) for i in dropped], "kept": int(len(keep)),
+            "dropped_scores": [float(scores[i]) for i in dropped],
+            "kept_min_score": float(scores[keep].min()),
+            "dataset_scores_before": result.dataset, "quality_config": to_dict(cfg)}
+    attrs["filtered"] = list(attrs.get("filtered", [])) + [note]
+    meta_names = [m for m in src.meta_keys if m != "episode_crc"]
+    metas = {m: src.meta(m) for m in meta_names}
+    tmp = out_path.with_name(f".{out_path.name}.tmp-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        dst = EpisodeStore.create(tmp, attrs)
+        for i in tqdm(keep, desc="filter", unit="ep", disable=not progress):
+            meta = {m: metas[m][i].item() for m in meta_names}
+            meta["source_episode"] = int(i)
+            dst.append_episode(src.episode(int(i)), meta)
+        os.replace(tmp, out_path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return {"source": str(src_path), "out": str(out_path), "by": by, "episodes_before": E,
+            "dropped": [int(i) for i in dropped], "kept": int(len(keep)),
+            "threshold": note["kept_min_score"], "scores_before": result.dataset}
