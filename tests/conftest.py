@@ -21,3 +21,25 @@ def run_cli(argv, capsys):
         main(list(argv))
     out = capsys.readouterr()
     return info.value.code, out.out, out.err
+
+
+SMALL_POLICY = ["--policy.unet.down_dims", "16,32", "--policy.unet.step_embed_dim", "16",
+                "--policy.encoder.widths", "8,8,16,16", "--policy.encoder.crop", "28",
+                "--policy.encoder.keypoints", "4", "--policy.encoder.feature_dim", "8",
+                "--policy.encoder.group_size", "8", "--train.warmup_steps", "5", "--progress", "false"]
+
+
+@pytest.fixture(scope="session")
+def tiny_policy(tmp_path_factory):
+    """A state policy trained for a few steps on 3 recorded episodes (session-wide)."""
+    from dpkit.cli.main import main
+    from dpkit.record.recorder import RecordConfig, record
+    root = tmp_path_factory.mktemp("tiny")
+    store = root / "state.zarr"
+    record(RecordConfig(out=str(store), episodes=3, workers=1), progress=False)
+    out = root / "policy"
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--data", str(store), "--out", str(out), "--train.steps", "12",
+              "--train.ckpt_every", "6", "--train.val_every", "6", *SMALL_POLICY])
+    assert e.value.code == 0
+    return out

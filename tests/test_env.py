@@ -21,7 +21,6 @@ def test_reset_obs_and_spaces(env):
 
 def test_ik_tracking_error_below_one_mm(env):
     env.reset(seed=0, options={"cube_xy": (0.35, 0.3)})
-    env.cfg  # relative actions by default
     for target in [(0.30, -0.20), (0.55, -0.30), (0.65, 0.05)]:
         for _ in range(30):
             env.step(env.ee_target_to_action(np.array(target)))

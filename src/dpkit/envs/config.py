@@ -22,7 +22,7 @@ class PushCubeConfig:
     """
 
     obs: tuple[str, ...] = ("state",)
-    action_mode: str = "ee_rel"
+    action_mode: str = "ee_abs"       # absolute EE target: far easier to learn than deltas (docs/policy.md)
     control_hz: float = 20.0
     physics_hz: float = 240.0
     max_steps: int = 240

@@ -152,6 +152,7 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
     """
     from tqdm import tqdm
 
+    cfg.validate()
     if cfg.expert in TELEOP:
         from dpkit.record.teleop import record_teleop
         return record_teleop(cfg)

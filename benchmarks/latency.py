@@ -1,0 +1,118 @@
+"""predict_chunk latency and training throughput of the tiny and chi2023 presets.
+
+    python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--out benchmarks/results/latency.json]
+
+For every preset (RGB observations, 96x96 images cropped to 84) and batch size (1,
+32), one run times: the observation encoder pass, one U-Net forward, and
+``predict_chunk`` at K = 100, 10, 2, 1 (DDIM). Medians of ``--runs`` repetitions.
+The goal: chunk <= 1.2 x (encoder + K x U-Net forward), i.e. sampling adds at most
+20 % of overhead (scheduler, normalisation, tensor conversion) to the network
+work. Training throughput is samples/s of forward + backward + AdamW at batch 64.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dpkit.config import from_dict
+from dpkit.policy.config import PolicyConfig, preset
+from dpkit.policy.diffusion import DiffusionModel
+from dpkit.policy.diffusion_policy import DiffusionPolicy
+from dpkit.policy.normalizer import Normalizer
+
+
+def median_time(fn, runs: int, warmup: int = 2) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def build(name: str) -> DiffusionPolicy:
+    cfg = from_dict(PolicyConfig, {**preset(name), "obs": ["rgb"]})
+    norm = Normalizer({"ee_pos": {"min": [0.1, -0.5], "max": [0.8, 0.5]},
+                       "action": {"min": [0.1, -0.5], "max": [0.8, 0.5]}})
+    torch.manual_seed(0)
+    return DiffusionPolicy(cfg, DiffusionModel(cfg, lowdim_dim=2, action_dim=2), norm)
+
+
+def bench_preset(name: str, runs: int, batches: list[int], ks: list[int]) -> dict:
+    pol = build(name)
+    model = pol.model
+    out = {"preset": name, "parameters": pol.parameters,
+           "encoder_parameters": sum(p.numel() for p in model.encoder.parameters()),
+           "unet_parameters": sum(p.numel() for p in model.unet.parameters()), "batches": {}}
+    rng = np.random.default_rng(0)
+    for b in batches:
+        obs = {"ee_pos": rng.uniform(0.2, 0.6, (b, 2, 2)).astype(np.float32),
+               "rgb": rng.integers(0, 255, (b, 2, 96, 96, 3), dtype=np.uint8)}
+        with torch.no_grad():
+            images, low = pol.prepare(obs)
+            cond = model.encode(images, low)
+            x = torch.randn(b, pol.horizon, pol.action_dim)
+            t = torch.full((b,), 50)
+            enc = median_time(lambda: model.encode(*pol.prepare(obs)), runs)
+            unet = median_time(lambda: model.unet(x, t, cond), runs)
+        row = {"encoder_ms": 1000 * enc, "unet_forward_ms": 1000 * unet, "k": {}}
+        for k in ks:
+            r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
+            chunk = median_time(lambda: pol.predict_chunk(obs, steps=k), r, warmup=1)
+            bound = enc + k * unet
+            row["k"][str(k)] = {"chunk_ms": 1000 * chunk, "encoder_plus_k_unet_ms": 1000 * bound,
+                                "ratio": chunk / bound, "runs": r}
+            print(f"{name:8} batch {b:2d} K={k:3d}: chunk {1000 * chunk:9.2f} ms, encoder+K*unet "
+                  f"{1000 * bound:9.2f} ms, ratio {chunk / bound:.3f}", flush=True)
+        out["batches"][str(b)] = row
+    # Training throughput at batch 64.
+    model.train()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    bsz = 64
+    images = {"rgb": torch.rand(bsz, 2, 3, 96, 96) * 2 - 1}
+    low = torch.rand(bsz, 2, 2) * 2 - 1
+    act = torch.rand(bsz, 16, 2) * 2 - 1
+
+    def step():
+        loss = model.loss(images, low, act)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    tstep = median_time(step, max(3, runs // 4), warmup=1)
+    out["train_samples_per_s"] = bsz / tstep
+    out["train_step_ms"] = 1000 * tstep
+    print(f"{name:8} training: {bsz / tstep:.0f} samples/s ({1000 * tstep:.0f} ms per batch of {bsz})", flush=True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--presets", default="tiny,chi2023")
+    ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--batches", default="1,32")
+    ap.add_argument("--ks", default="100,10,2,1")
+    ap.add_argument("--out", default="benchmarks/results/latency.json")
+    args = ap.parse_args()
+    torch.set_num_threads(os.cpu_count() or 1)
+    res = {"device": "cpu", "threads": torch.get_num_threads(), "torch": torch.__version__, "presets": []}
+    for name in args.presets.split(","):
+        res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],
+                                           [int(k) for k in args.ks.split(",")]))
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(res, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

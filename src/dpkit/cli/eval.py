@@ -1,0 +1,23 @@
+"""dpkit eval CKPT [CKPT...] --episodes N --steps K[,K...] --env push|time-critical --workers W --seed S --out DIR"""
+
+from __future__ import annotations
+
+from dpkit.eval.evaluate import EvalConfig, evaluate
+
+Config = EvalConfig
+POSITIONAL = "checkpoints"
+ALIASES = {"env": "variant"}
+USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--env push|time-critical] " \
+        "[--workers W] [--group G] [--seed S]"
+
+
+def run(cfg: EvalConfig) -> int:
+    summary = evaluate(cfg)
+    print(f"{'policy':<28} {'success':>8} {'95% CI':>15} {'latency ms':>11} {'p95':>7} {'steps':>6}")
+    for p in summary["policies"]:
+        lo, hi = p["ci95"]
+        lat = p["latency_ms"]
+        print(f"{p['name']:<28} {100 * p['success_rate']:7.1f}% [{100 * lo:5.1f},{100 * hi:5.1f}] "
+              f"{lat['mean']:11.1f} {lat['p95']:7.1f} {p['trajectory_steps']:6.0f}")
+    print(f"results in {cfg.out}/summary.json")
+    return 0

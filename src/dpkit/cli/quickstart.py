@@ -1,0 +1,13 @@
+"""dpkit quickstart [--out DIR]"""
+
+from __future__ import annotations
+
+from dpkit.quickstart import QuickstartConfig, quickstart
+
+Config = QuickstartConfig
+USAGE = "[--out DIR] [--demos N] [--train_steps N] [--episodes N]"
+
+
+def run(cfg: QuickstartConfig) -> int:
+    quickstart(cfg)
+    return 0

@@ -1,0 +1,41 @@
+"""dpkit train --data DATA --preset tiny|chi2023 --obs state|rgb|seg[,...] --seed S --out DIR [--resume DIR]"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dpkit.config import DpkitError, load_recipe, merge
+from dpkit.policy.config import preset
+from dpkit.policy.train import TrainConfig, train
+
+Config = TrainConfig
+USAGE = "--data DATA.zarr --out DIR [--preset tiny|chi2023] [--obs state|rgb|seg[,wrist]] [--seed S] " \
+        "[--train.steps N] [--resume DIR]"
+
+
+def _flag(argv: list[str], name: str) -> str | None:
+    for i, tok in enumerate(argv):
+        if tok == f"--{name}" and i + 1 < len(argv):
+            return argv[i + 1]
+        if tok.startswith(f"--{name}="):
+            return tok.split("=", 1)[1]
+    return None
+
+
+def base(argv: list[str]) -> dict:
+    """The preset's sizes; with --resume, the run's saved config (the CLI may extend steps)."""
+    resume = _flag(argv, "resume")
+    if resume:
+        saved = Path(resume) / "train_config.yaml"
+        if not saved.is_file():
+            raise DpkitError(f"nothing to resume in {resume} (no train_config.yaml)")
+        return merge(load_recipe(saved), {"resume": resume})
+    return {"policy": preset(_flag(argv, "preset") or "tiny")}
+
+
+def run(cfg: TrainConfig) -> int:
+    result = train(cfg)
+    print(f"trained {result['steps']} steps in {result['train_seconds']:.0f} s "
+          f"({result['samples_per_second']:.0f} samples/s); loss {result['train_loss']:.4f}, "
+          f"val loss {result['val_loss']:.4f}; policy in {Path(result['out']) / 'policy'}")
+    return 0

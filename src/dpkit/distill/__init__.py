@@ -1,0 +1,1 @@
+"""Distillation of diffusion policies to few denoising steps."""

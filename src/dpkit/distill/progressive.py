@@ -1,0 +1,125 @@
+"""Progressive distillation (Salimans & Ho 2022; the seed's "3a-1", §5.5.1).
+
+Each stage halves the number of sampling steps: a student with N steps learns to
+do in one DDIM step what the current teacher does in two. For a student step
+t -> t'' (a point of the N-step grid and the next one), the teacher takes
+t -> t' -> t'' on the 2N-step grid, giving z''. The student's DDIM step from z_t
+lands on z'' exactly when it predicts
+
+    x~ = (z'' - (sigma''/sigma) z_t) / (alpha'' - (sigma''/sigma) alpha)     (S&H eq. 8)
+
+which is its regression target, weighted by one of V1-V4 (seed §5.5.1.3).
+
+An eps-prediction teacher (dpkit's default) is distilled into a sample-space (or
+v-space) student this way: the student starts as a copy of the teacher's weights
+with its output re-interpreted as x0 (or v); the teacher's own x0 is only ever
+used inside its DDIM steps (clipped to [-1, 1] as in sampling), never as a target
+at high noise where eps -> x0 is unstable (alpha_99 ~ 5e-4 for squaredcos_cap_v2).
+The first stage, which must also learn the new output meaning, runs
+``first_stage_factor`` times longer.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+
+from dpkit.distill.config import DistillConfig
+from dpkit.distill.core import frozen_copy, noised, run_stage
+from dpkit.policy.diffusion import DiffusionModel
+
+
+def halving_chain(start: int, final: int) -> list[int]:
+    """Student step counts, e.g. 16 -> [8, 4, 2, 1]. ``start`` must be ``final * 2^k``:
+    then every student grid point is a teacher grid point and each student step
+    spans exactly two teacher steps."""
+    chain, n = [], start
+    while n > final:
+        n //= 2
+        chain.append(n)
+    return chain
+
+
+def stage_grids(model: DiffusionModel, n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """For an N-step student: its timesteps t_k, the teacher's midpoints t'_k and the ends t''_k."""
+    fine = model.grid(2 * n)
+    t = torch.tensor(fine[0::2])
+    mid = torch.tensor(fine[1::2])
+    nxt = torch.tensor(fine[2::2] + [-1])
+    return t, mid, nxt
+
+
+def two_step_target(teacher: DiffusionModel, cond: torch.Tensor, z: torch.Tensor, t: torch.Tensor,
+                    t_mid: torch.Tensor, t_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two teacher DDIM steps t -> t_mid -> t_next from z; returns (x~ target, z_next)."""
+    with torch.no_grad():
+        z_mid = teacher.ddim_step(teacher.unet(z, t, cond), t, t_mid, z)
+        z_next = teacher.ddim_step(teacher.unet(z_mid, t_mid, cond), t_mid, t_next, z_mid)
+        a_t = teacher._bcast(teacher.alpha_bar(t), z)
+        a_n = teacher._bcast(teacher.alpha_bar(t_next), z)
+        ratio = (1 - a_n).sqrt() / (1 - a_t).sqrt()
+        target = (z_next - ratio * z) / (a_n.sqrt() - ratio * a_t.sqrt())
+    return target, z_next
+
+
+def weighted_loss(student: DiffusionModel, out: torch.Tensor, z: torch.Tensor, t: torch.Tensor,
+                  x_target: torch.Tensor, x0_data: torch.Tensor, noise: torch.Tensor, cfg: DistillConfig,
+                  prediction_type: str) -> torch.Tensor:
+    """V1-V4 of the seed (§5.5.1.3) on a student output ``out`` at (z, t)."""
+    x_hat = student.to_x0(out, z, t, prediction_type)
+    a = student._bcast(student.alpha_bar(t), z)
+    snr = a / (1 - a)
+    if cfg.loss == "V1":          # truncated SNR: max(SNR, 1) * |x - x^|^2
+        return (snr.clamp(min=1.0) * (x_hat - x_target) ** 2).mean()
+    if cfg.loss == "V2":          # SNR + 1: the v-loss
+        return ((snr + 1.0) * (x_hat - x_target) ** 2).mean()
+    tau = cfg.temperature
+    if cfg.loss == "V4":          # sample space: hard (data) + soft (teacher) / temperature
+        return cfg.hard_weight * ((x_hat - x0_data) ** 2).mean() + \
+            cfg.soft_weight * (((x_hat - x_target) / tau) ** 2).mean()
+    # V3: eps space, hard (true noise) + soft (teacher's implied eps) / temperature
+    eps_hat = student.to_eps(out, z, t, prediction_type)
+    eps_target = (z - a.sqrt() * x_target) / (1 - a).sqrt()
+    return cfg.hard_weight * ((eps_hat - noise) ** 2).mean() + \
+        cfg.soft_weight * (((eps_hat - eps_target) / tau) ** 2).mean()
+
+
+def make_student(teacher: DiffusionModel, prediction_type: str, final_tanh: bool) -> DiffusionModel:
+    cfg = copy.deepcopy(teacher.cfg)
+    cfg.diffusion.prediction_type = prediction_type
+    cfg.diffusion.sampler = "ddim_grid"
+    cfg.unet.final_tanh = final_tanh and prediction_type == "sample"
+    student = DiffusionModel(cfg, teacher.encoder.lowdim_dim, teacher.action_dim)
+    student.load_state_dict(teacher.state_dict())
+    return student
+
+
+def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: DistillConfig,
+                log=print) -> tuple[DiffusionModel, list[dict]]:
+    """Run the halving chain; returns the final student and one record per stage."""
+    pt = cfg.student_prediction
+    student = make_student(teacher, pt, cfg.final_tanh)
+    current = frozen_copy(teacher)
+    records = []
+    for s, n in enumerate(halving_chain(cfg.start_steps, cfg.final_steps)):
+        grid_t, grid_mid, grid_next = stage_grids(student, n)
+
+        def loss_fn(images, low, x0, g, current=current, grid_t=grid_t, grid_mid=grid_mid, grid_next=grid_next):
+            k = torch.randint(0, len(grid_t), (x0.shape[0],), generator=g)
+            t = grid_t[k]
+            z, noise = noised(student, x0, t, g)
+            with torch.no_grad():
+                cond_t = current.encode(images, low)
+            target, _ = two_step_target(current, cond_t, z, t, grid_mid[k], grid_next[k])
+            out = student.unet(z, t, student.encode(images, low))
+            return weighted_loss(student, out, z, t, target, x0, noise, cfg, pt)
+
+        iters = int(math.ceil(iters_per_stage * (cfg.first_stage_factor if s == 0 else 1.0)))
+        loss = run_stage(student, loss_fn, batches, iters, cfg.lr, cfg.weight_decay, cfg.seed, s,
+                         f"progressive {2 * n}->{n}", cfg.progress)
+        records.append({"stage": s, "teacher_steps": 2 * n, "student_steps": n, "iterations": iters, "loss": loss})
+        log(f"  stage {s}: {2 * n} -> {n} steps, {iters} iterations, loss {loss:.5f}")
+        current = frozen_copy(student)
+    return student, records

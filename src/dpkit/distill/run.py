@@ -1,0 +1,79 @@
+"""``dpkit distill``: load a teacher, run a method, save the student (SPEC §6).
+
+Every student records its method, stage log, distillation time (wall seconds of
+the distillation itself) and final loss in its checkpoint, beside the teacher's
+provenance.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import torch
+
+from dpkit.config import DpkitError, save_config, to_dict
+from dpkit.data.store import EpisodeStore
+from dpkit.distill.config import DistillConfig
+from dpkit.distill.consistency import ConsistencyPolicy, consistency_distill
+from dpkit.distill.core import store_batches
+from dpkit.distill.progressive import progressive
+from dpkit.distill.temperature import temperature_distill, temperature_schedule
+from dpkit.policy.checkpoint import git_commit, resolve
+from dpkit.policy.dataset import PolicyData
+from dpkit.policy.diffusion_policy import DiffusionPolicy, load_policy
+
+
+def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: DistillConfig, log=print):
+    """Run ``cfg.method`` on the teacher's model; returns (student model, stage records, kind, steps)."""
+    iters = cfg.steps_per_stage or int(round(cfg.epochs_per_stage * per_epoch))
+    model = teacher.model
+    if cfg.method == "progressive":
+        student, records = progressive(model, batches, iters, cfg, log)
+        return student, records, "diffusion", cfg.final_steps, "ddim_grid"
+    if cfg.method in ("temperature", "staged"):
+        stages = temperature_schedule(cfg, iters) if cfg.method == "temperature" else cfg.schedule
+        student, records = temperature_distill(model, batches, stages, per_epoch, cfg, log)
+        return student, records, "diffusion", cfg.eval_steps, "ddim_grid"
+    student, records = consistency_distill(model, batches, iters, cfg, log)
+    return student, records, "consistency", cfg.cd_steps, "consistency"
+
+
+def distill(cfg: DistillConfig) -> dict:
+    cfg.validate()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    teacher = load_policy(cfg.teacher)
+    if not isinstance(teacher, DiffusionPolicy) or teacher.meta.get("kind") == "consistency":
+        raise DpkitError("the teacher must be a diffusion policy (not a consistency student)")
+    data_path = cfg.data or (teacher.meta.get("dataset") or {}).get("path")
+    if not data_path or not Path(data_path).exists():
+        raise DpkitError(f"teacher's training store not found ({data_path}); pass --data DATA.zarr")
+    store = EpisodeStore.open(data_path)
+    data = PolicyData(store, teacher.cfg, val_fraction=0.0, seed=cfg.seed)
+    batches, per_epoch = store_batches(data, teacher.normalizer, cfg.batch_size, cfg.seed)
+    torch.manual_seed(cfg.seed)
+    print(f"distilling {resolve(cfg.teacher)} ({teacher.parameters:,} parameters) by '{cfg.method}' "
+          f"on {data_path}", flush=True)
+    t0 = time.perf_counter()
+    student_model, records, kind, steps, sampler = distill_model(teacher, batches, per_epoch, cfg)
+    seconds = time.perf_counter() - t0
+    meta = copy.deepcopy(teacher.meta)
+    meta.update({"kind": kind, "sampler": sampler, "default_steps": steps, "git_commit": git_commit(),
+                 "sigma_data": cfg.sigma_data,
+                 "distillation": {"method": cfg.method, "seconds": seconds, "final_loss": records[-1]["loss"],
+                                  "stages": records, "teacher": str(resolve(cfg.teacher)),
+                                  "teacher_train_seconds": teacher.meta.get("train_seconds"),
+                                  "config": to_dict(cfg)}})
+    cls = ConsistencyPolicy if kind == "consistency" else DiffusionPolicy
+    student = cls(student_model.cfg, student_model, teacher.normalizer, meta)
+    out = Path(cfg.out)
+    student.save(out / "policy")
+    save_config(cfg, out / "distill_config.yaml")
+    share = None
+    if teacher.meta.get("train_seconds"):
+        share = 100.0 * seconds / float(teacher.meta["train_seconds"])
+    return {"out": str(out / "policy"), "method": cfg.method, "seconds": seconds,
+            "final_loss": records[-1]["loss"], "default_steps": steps, "stages": records,
+            "percent_of_teacher_training": share}

@@ -1,0 +1,83 @@
+"""Figures of an evaluation: every cube trajectory on the table (seed Fig. 5.2, 5.5)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
+from dpkit.envs.config import PushCubeConfig  # noqa: E402
+
+
+def _records(path: Path) -> list[dict]:
+    out = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except ValueError:
+                break
+    return out
+
+
+def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:
+    ok = [r for r in records if r["success"] and r.get("trajectory")]
+    bad = [r for r in records if not r["success"] and r.get("trajectory")]
+    for r in ok:
+        xs, ys = zip(*r["trajectory"])
+        ax.plot(ys, xs, color="tab:green", lw=0.6, alpha=0.35)
+    for r in bad:
+        xs, ys = zip(*r["trajectory"])
+        ax.plot(ys, xs, color="tab:red", lw=0.9, alpha=0.7)
+    if bad:
+        ends = [r["end"] for r in bad if r.get("end")]
+        if ends:
+            ex, ey = zip(*ends)
+            ax.scatter(ey, ex, marker="x", color="black", s=18, zorder=5, label="failure end")
+    (x0, x1), (y0, y1) = env.start_x, env.start_y
+    ax.add_patch(Rectangle((y0, x0), y1 - y0, x1 - x0, fill=False, ec="tab:blue", lw=1.5, label="start region"))
+    ax.add_patch(Circle((env.target[1], env.target[0]), env.success_radius, fill=False, ec="black", lw=1.5,
+                        label="target"))
+    n, s = len(records), sum(r["success"] for r in records)
+    ax.set_title(f"{title}\n{s}/{n} successful ({100 * s / max(n, 1):.1f} %)", fontsize=9)
+    ax.set_xlim(env.workspace_y[1], env.workspace_y[0])   # robot's view: +y to the left
+    ax.set_ylim(env.workspace_x[0] - 0.02, env.workspace_x[1] + 0.02)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y [m]")
+    ax.set_ylabel("x [m]")
+    ax.plot([], [], color="tab:green", label="success")
+    ax.plot([], [], color="tab:red", label="failure")
+    ax.legend(fontsize=6, loc="lower right")
+
+
+def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Path]:
+    out = Path(out)
+    written = []
+    per = {name: _records(out / name / "episodes.jsonl") for name in names}
+    for name, records in per.items():
+        fig, ax = plt.subplots(figsize=(4.2, 4.6))
+        draw_trajectories(ax, records, env, name)
+        fig.tight_layout()
+        path = out / name / "trajectories.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    if len(names) > 1:
+        cols = min(4, len(names))
+        rows = (len(names) + cols - 1) // cols
+        fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 4.4 * rows), squeeze=False)
+        for ax, name in zip(axes.flat, names):
+            draw_trajectories(ax, per[name], env, name)
+        for ax in list(axes.flat)[len(names):]:
+            ax.axis("off")
+        fig.tight_layout()
+        path = out / "trajectories.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written

@@ -1,0 +1,96 @@
+"""Closed-loop rollouts of a policy in a group of envs stepped in lockstep.
+
+A *group* is a fixed list of episodes run side by side: one env per episode, one
+batched policy call for all envs whose action queue is empty. Which episodes form
+a group depends only on the evaluation config (never on the number of worker
+processes), and every source of randomness is seeded by the episode, so results
+are reproducible whatever runs them.
+
+Time-critical envs charge each policy call's latency to the simulated clock:
+``measured`` (wall time of the call that served the env) or ``fixed``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from dpkit.envs.config import PushCubeConfig
+
+
+def _stack(obs_list: list[dict]) -> dict[str, np.ndarray]:
+    keys = obs_list[0].keys()
+    return {k: np.stack([o[k] for o in obs_list]) if all(k in o for o in obs_list) else None for k in keys}
+
+
+def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | None = None,
+              keep_trajectory: bool = True):
+    """Run ``episodes`` [(index, seed), ...] in ``envs`` (one each); yield one result dict
+    per episode as it ends."""
+    n = len(episodes)
+    assert len(envs) >= n
+    cfg: PushCubeConfig = envs[0].cfg
+    policy.reset(n_envs=n, seeds=[s for _, s in episodes])
+    obs, tracks, t0 = [None] * n, [None] * n, [0.0] * n
+    for slot, (idx, seed) in enumerate(episodes):
+        o, _ = envs[slot].reset(seed=seed)
+        policy.reset_env(slot, seed)
+        obs[slot] = o
+        t0[slot] = time.perf_counter()
+        tracks[slot] = {"cube": [o["cube_pose"][:2].tolist()], "ee": [o["ee_pos"].tolist()],
+                        "calls": [], "start": o["cube_pose"][:2].tolist()}
+    active = list(range(n))
+    while active:
+        batch = _stack([obs[i] for i in active])
+        actions = policy.act(batch, active=active, steps=steps)
+        charged: dict[int, float] = {}
+        for call in policy.last_calls:
+            info = {k: v for k, v in call.items() if k not in ("envs",)}
+            for i in call["envs"]:
+                tracks[i]["calls"].append(info)
+                charged[i] = call["latency_s"]
+        finished = []
+        for row, i in enumerate(active):
+            env = envs[i]
+            done_early = False
+            if i in charged:
+                speed = tracks[i]["calls"][-1].get("speed")
+                if speed is not None:
+                    env.speed_scale = float(speed)
+                if cfg.latency != "none":
+                    lat = charged[i] if cfg.latency == "measured" else cfg.fixed_latency_s
+                    done_early = env.advance(lat)
+            if done_early:
+                info = env._info()
+                terminated = info["is_success"]
+            else:
+                env.render_frames = policy.frames_needed(i)
+                o, _, terminated, truncated, info = env.step(actions[row])
+                obs[i] = o
+                if keep_trajectory:
+                    tracks[i]["cube"].append(o["cube_pose"][:2].tolist())
+                    tracks[i]["ee"].append(o["ee_pos"].tolist())
+                if not (terminated or truncated):
+                    continue
+            finished.append(i)
+            tr = tracks[i]
+            cube = np.asarray(tr["cube"])
+            ee = np.asarray(tr["ee"])
+            lat = [c["latency_s"] * 1000 for c in tr["calls"]]
+            result = {"episode": episodes[i][0], "seed": episodes[i][1], "success": bool(info["is_success"]),
+                      "steps": int(info["steps"]), "sim_time": float(info["sim_time"]),
+                      "wall_time": time.perf_counter() - t0[i], "final_dist": float(info["cube_dist"]),
+                      "cube_path": float(np.linalg.norm(np.diff(cube, axis=0), axis=1).sum()),
+                      "ee_path": float(np.linalg.norm(np.diff(ee, axis=0), axis=1).sum()),
+                      "calls": len(tr["calls"]), "latencies_ms": lat,
+                      "nfe": int(sum(c.get("nfe", 0) for c in tr["calls"])),
+                      "batch": [c.get("batch", 1) for c in tr["calls"]],
+                      "crashed": False, "start": tr["start"], "end": cube[-1].tolist()}
+            extra = [{k: c[k] for k in ("steps", "criticality", "speed") if k in c} for c in tr["calls"]]
+            if any(extra):
+                result["call_log"] = extra
+            if keep_trajectory:
+                result["trajectory"] = np.round(cube, 4).tolist()
+            yield result
+        active = [i for i in active if i not in finished]

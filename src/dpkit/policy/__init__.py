@@ -1,0 +1,1 @@
+"""Diffusion policy: encoder, conditional U-Net, training, checkpoints, policy interface."""

@@ -1,0 +1,109 @@
+"""Checkpoints: safetensors for tensors + JSON for everything else. Never pickle.
+
+A policy checkpoint is a directory holding ``policy.safetensors`` (the weights used
+for inference, i.e. the EMA weights of a training run) and ``policy.json`` (config,
+normaliser statistics, env config, dataset fingerprint, git commit, step, losses).
+A directory is written under a temporary name and renamed into place, so a
+reader never sees half a checkpoint.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from dpkit.config import DpkitError
+
+POLICY_SCHEMA = 1
+WEIGHTS = "policy.safetensors"
+META = "policy.json"
+
+
+def git_commit() -> str | None:
+    try:
+        root = Path(__file__).resolve().parents[3]
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
+        if out.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                   capture_output=True, text=True, timeout=5).stdout.strip()
+            return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return None
+
+
+def write_dir_atomically(final: Path, files: dict[str, object]) -> Path:
+    """Write ``{name: dict of tensors | JSON-able}`` into directory ``final`` atomically."""
+    final = Path(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    for name, content in files.items():
+        if name.endswith(".safetensors"):
+            tensors = {k: v.detach().contiguous().cpu() for k, v in content.items()}
+            save_file(tensors, str(tmp / name))
+        else:
+            (tmp / name).write_text(json.dumps(content, indent=1))
+    if final.exists():
+        old = final.with_name(f".{final.name}.old-{os.getpid()}")
+        os.replace(final, old)
+        os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, final)
+    return final
+
+
+def save_policy(path: str | Path, state_dict: dict[str, torch.Tensor], meta: dict) -> Path:
+    meta = {"format": "dpkit-policy", "schema_version": POLICY_SCHEMA, **meta}
+    return write_dir_atomically(Path(path), {WEIGHTS: state_dict, META: meta})
+
+
+def resolve(path: str | Path) -> Path:
+    """A policy directory from a path: the directory itself, or a training run's
+    ``policy/`` (its best/final weights)."""
+    p = Path(path)
+    if (p / META).is_file():
+        return p
+    if (p / "policy" / META).is_file():
+        return p / "policy"
+    raise DpkitError(f"no policy checkpoint at {path} (expected {META})")
+
+
+def read_meta(path: str | Path) -> dict:
+    p = resolve(path)
+    try:
+        meta = json.loads((p / META).read_text())
+    except (OSError, ValueError) as exc:
+        raise DpkitError(f"cannot read {p / META}: {exc}") from None
+    version = meta.get("schema_version")
+    if meta.get("format") != "dpkit-policy" or version != POLICY_SCHEMA:
+        raise DpkitError(f"checkpoint {p} has schema version {version!r} (format {meta.get('format')!r}); "
+                         f"this dpkit reads dpkit-policy version {POLICY_SCHEMA}")
+    return meta
+
+
+def read_weights(path: str | Path, file: str = WEIGHTS) -> dict[str, torch.Tensor]:
+    p = resolve(path) if file == WEIGHTS else Path(path)
+    f = p / file
+    if not f.is_file():
+        raise DpkitError(f"checkpoint {p} lacks {file}")
+    try:
+        return load_file(str(f))
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DpkitError(f"cannot read {f} (truncated or corrupted safetensors?): {first}") from None
+
+
+def size_mb(path: str | Path) -> float:
+    p = resolve(path)
+    return sum(f.stat().st_size for f in p.iterdir() if f.is_file()) / 1e6

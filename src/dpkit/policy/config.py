@@ -1,0 +1,111 @@
+"""Configuration of the diffusion policy: inputs, network sizes, diffusion (SPEC §5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from dpkit.config import DpkitError
+
+PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")
+SAMPLERS = ("ddpm", "ddim", "dpmsolver", "ddim_grid")
+IMAGE_OBS = ("rgb", "seg", "wrist")
+
+
+@dataclass
+class EncoderConfig:
+    """ResNet-18-topology CNN with GroupNorm and a spatial-softmax head."""
+
+    widths: tuple[int, int, int, int] = (64, 128, 256, 512)
+    blocks: tuple[int, int, int, int] = (2, 2, 2, 2)
+    stem_pool: bool = True           # the 3x3 max-pool after the 7x7 stem
+    keypoints: int = 32              # spatial-softmax keypoints
+    feature_dim: int = 64            # per camera, per observation step
+    crop: int = 84                   # random crop in training, centre crop in evaluation
+    shared: bool = False             # one encoder for all cameras
+    group_size: int = 16             # channels per GroupNorm group
+
+
+@dataclass
+class UNetConfig:
+    """Conditional 1-D temporal U-Net (Chi et al. 2023)."""
+
+    down_dims: tuple[int, ...] = (256, 512, 1024)
+    kernel_size: int = 5
+    n_groups: int = 8
+    step_embed_dim: int = 128
+    final_tanh: bool = False         # bound the output, for sample prediction (seed §5.5.1.4)
+
+
+@dataclass
+class DiffusionConfig:
+    num_train_timesteps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    clip_sample: bool = True
+    prediction_type: str = "epsilon"
+    sampler: str = "ddim"
+    inference_steps: int = 10        # K used when a call does not say
+
+
+@dataclass
+class PolicyConfig:
+    """A diffusion policy. ``obs`` names the observation groups: ``state`` adds the
+    cube pose to the low-dimensional input; image groups add one camera each. The EE
+    position is always an input."""
+
+    preset: str = "tiny"
+    obs: tuple[str, ...] = ("state",)
+    n_obs_steps: int = 2
+    horizon: int = 16
+    n_action_steps: int = 8
+    action_key: str = "action"
+    cube_yaw_features: bool = True   # cube yaw as (sin 4 yaw, cos 4 yaw): continuous at 45 degrees
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    unet: UNetConfig = field(default_factory=UNetConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+
+    def validate(self) -> None:
+        for o in self.obs:
+            if o not in ("state",) + IMAGE_OBS:
+                raise DpkitError(f"unknown observation group '{o}' (known: state, {', '.join(IMAGE_OBS)})")
+        if not self.obs:
+            raise DpkitError("the policy needs at least one observation group")
+        if self.diffusion.prediction_type not in PREDICTION_TYPES:
+            raise DpkitError(f"unknown prediction type '{self.diffusion.prediction_type}' "
+                             f"(known: {', '.join(PREDICTION_TYPES)})")
+        if self.diffusion.sampler not in SAMPLERS:
+            raise DpkitError(f"unknown sampler '{self.diffusion.sampler}' (known: {', '.join(SAMPLERS)})")
+        if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
+            raise DpkitError("n_action_steps must fit in the horizon after the observation steps")
+        if self.horizon % (2 ** (len(self.unet.down_dims) - 1)):
+            raise DpkitError("horizon must be divisible by 2^(levels-1) of the U-Net")
+
+    @property
+    def image_keys(self) -> tuple[str, ...]:
+        return tuple(k for k in IMAGE_OBS if k in self.obs)
+
+    @property
+    def lowdim_keys(self) -> tuple[str, ...]:
+        return ("ee_pos", "cube_pose") if "state" in self.obs else ("ee_pos",)
+
+    @property
+    def obs_keys(self) -> tuple[str, ...]:
+        return self.lowdim_keys + self.image_keys
+
+
+def preset(name: str) -> dict:
+    """Preset values (as a config mapping) below the user's overrides.
+
+    ``tiny`` was sized by measurement to train on 2 CPU cores in minutes (see
+    docs/policy.md); ``chi2023`` is the full size of Chi et al. (2023).
+    """
+    if name == "tiny":
+        return {"preset": "tiny",
+                "encoder": {"widths": [16, 32, 64, 128], "keypoints": 16, "feature_dim": 32,
+                            "crop": 84, "stem_pool": True},
+                "unet": {"down_dims": [64, 128, 256], "kernel_size": 5, "n_groups": 8, "step_embed_dim": 64}}
+    if name == "chi2023":
+        return {"preset": "chi2023",
+                "encoder": {"widths": [64, 128, 256, 512], "keypoints": 32, "feature_dim": 64, "crop": 84},
+                "unet": {"down_dims": [256, 512, 1024], "kernel_size": 5, "n_groups": 8,
+                         "step_embed_dim": 128}}
+    raise DpkitError(f"unknown preset '{name}' (known: tiny, chi2023)")

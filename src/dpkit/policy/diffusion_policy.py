@@ -1,0 +1,111 @@
+"""DiffusionPolicy: the teacher (and the base of every distilled student)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dpkit.config import DpkitError, from_dict, to_dict
+from dpkit.policy.base import Policy
+from dpkit.policy.checkpoint import read_meta, read_weights, resolve, save_policy
+from dpkit.policy.config import PolicyConfig
+from dpkit.policy.diffusion import DiffusionModel
+from dpkit.policy.features import lowdim_feature
+from dpkit.policy.normalizer import Normalizer
+
+
+class DiffusionPolicy(Policy):
+    """A trained diffusion model behind the common policy interface.
+
+    ``sampler`` and ``default_steps`` say how ``predict_chunk`` samples when the call
+    does not say; a distilled student is the same class with its own weights and
+    defaults (and, for consistency models, the ``consistency`` sampler).
+    """
+
+    def __init__(self, cfg: PolicyConfig, model: DiffusionModel, normalizer: Normalizer, meta: dict | None = None):
+        self.cfg = cfg
+        self.model = model.eval()
+        self.normalizer = normalizer
+        self.meta = dict(meta or {})
+        self.n_obs_steps = cfg.n_obs_steps
+        self.horizon = cfg.horizon
+        self.n_action_steps = cfg.n_action_steps
+        self.action_dim = model.action_dim
+        self.obs_keys = cfg.obs_keys
+        self.image_keys = cfg.image_keys
+        self.sampler = self.meta.get("sampler", cfg.diffusion.sampler)
+        self.default_steps = int(self.meta.get("default_steps", cfg.diffusion.inference_steps))
+        self.last_info: dict = {}
+        self.reset()
+
+    # ------------------------------------------------------------ tensors
+    def prepare(self, obs: dict[str, np.ndarray | torch.Tensor]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """(B, To, ...) observations -> (normalised images, normalised low-dim (B, To, D))."""
+        low = []
+        for key in self.cfg.lowdim_keys:
+            if key not in obs:
+                raise DpkitError(f"observation lacks '{key}' (policy inputs: {', '.join(self.obs_keys)})")
+            x = torch.from_numpy(lowdim_feature(key, obs[key], self.cfg.cube_yaw_features))
+            low.append(self.normalizer.normalize(key, x))
+        images = {}
+        for key in self.cfg.image_keys:
+            if key not in obs:
+                raise DpkitError(f"observation lacks image '{key}'")
+            images[key] = Normalizer.images(torch.as_tensor(np.asarray(obs[key])))
+        return images, torch.cat(low, dim=-1)
+
+    @torch.no_grad()
+    def predict_chunk(self, obs_batch, steps=None, generators=None, sampler: str | None = None) -> np.ndarray:
+        steps = int(steps or self.default_steps)
+        images, lowdim = self.prepare(obs_batch)
+        cond = self.model.encode(images, lowdim)
+        x = self._sample(cond, steps, sampler or self.sampler, generators)
+        actions = self.normalizer.unnormalize(self.cfg.action_key, x)
+        self.last_info = {"steps": steps, "nfe": self.nfe(steps)}
+        return actions.numpy()
+
+    def _sample(self, cond, steps, sampler, generators):
+        return self.model.sample(cond, steps, sampler=sampler, generators=generators)
+
+    def nfe(self, steps: int) -> int:
+        """Network evaluations per chunk at ``steps`` (DPM-Solver++ 2M: one per step too)."""
+        return int(steps)
+
+    # ------------------------------------------------------------ facts
+    @property
+    def parameters(self) -> int:
+        return sum(p.numel() for p in self.model.parameters())
+
+    # ------------------------------------------------------------ persistence
+    def save(self, path, extra_meta: dict | None = None):
+        meta = {**self.meta, **(extra_meta or {})}
+        meta.update({"kind": meta.get("kind", "diffusion"), "policy_config": to_dict(self.cfg),
+                     "lowdim_dim": self.model.encoder.lowdim_dim, "action_dim": self.action_dim,
+                     "normalizer": self.normalizer.stats, "sampler": self.sampler,
+                     "default_steps": self.default_steps, "parameters": self.parameters})
+        return save_policy(path, self.model.state_dict(), meta)
+
+    @classmethod
+    def build(cls, cfg: PolicyConfig, lowdim_dim: int, action_dim: int, normalizer: Normalizer,
+              meta: dict | None = None) -> "DiffusionPolicy":
+        return cls(cfg, DiffusionModel(cfg, lowdim_dim, action_dim), normalizer, meta)
+
+
+def load_policy(path) -> Policy:
+    """Load any dpkit policy checkpoint (teacher or student) by its recorded kind."""
+    meta = read_meta(path)
+    kind = meta.get("kind", "diffusion")
+    if kind not in ("diffusion", "consistency"):
+        raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")
+    cfg = from_dict(PolicyConfig, meta["policy_config"])
+    model = DiffusionModel(cfg, int(meta["lowdim_dim"]), int(meta["action_dim"]))
+    state = read_weights(path)
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
+                         f"(missing {len(missing)}, unexpected {len(unexpected)} tensors)")
+    normalizer = Normalizer(meta["normalizer"])
+    if kind == "consistency":
+        from dpkit.distill.consistency import ConsistencyPolicy
+        return ConsistencyPolicy(cfg, model, normalizer, meta)
+    return DiffusionPolicy(cfg, model, normalizer, meta)

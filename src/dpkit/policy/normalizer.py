@@ -1,0 +1,45 @@
+"""Min-max normalisation of states and actions to [-1, 1]; images [0, 255] -> [-1, 1].
+
+The statistics are plain lists so they live in a checkpoint's JSON.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class Normalizer:
+    def __init__(self, stats: dict[str, dict[str, list[float]]]):
+        self.stats = stats
+        self._t: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        for key, s in stats.items():
+            lo = np.asarray(s["min"], dtype=np.float32)
+            hi = np.asarray(s["max"], dtype=np.float32)
+            span = hi - lo
+            # A constant dimension maps to 0 instead of dividing by zero.
+            scale = np.where(span > 1e-8, 2.0 / np.maximum(span, 1e-8), 1.0).astype(np.float32)
+            offset = np.where(span > 1e-8, -1.0 - lo * scale, -lo).astype(np.float32)
+            self._t[key] = (torch.from_numpy(scale), torch.from_numpy(offset))
+
+    @classmethod
+    def fit(cls, arrays: dict[str, np.ndarray]) -> "Normalizer":
+        stats = {}
+        for key, a in arrays.items():
+            a = np.asarray(a, dtype=np.float64).reshape(len(a), -1)
+            stats[key] = {"min": a.min(axis=0).tolist(), "max": a.max(axis=0).tolist()}
+        return cls(stats)
+
+    def normalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
+        scale, offset = self._t[key]
+        return x * scale.to(x) + offset.to(x)
+
+    def unnormalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
+        scale, offset = self._t[key]
+        return (x - offset.to(x)) / scale.to(x)
+
+    @staticmethod
+    def images(x: torch.Tensor) -> torch.Tensor:
+        """uint8 (..., H, W, C) -> float (..., C, H, W) in [-1, 1]."""
+        x = x.to(torch.float32).movedim(-1, -3)
+        return x * (2.0 / 255.0) - 1.0

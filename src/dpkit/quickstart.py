@@ -1,0 +1,119 @@
+"""``dpkit quickstart``: the whole chain on a small default, on a CPU in minutes.
+
+record (smooth expert, state observations) -> train (tiny preset) -> distill (to one
+step) -> evaluate (teacher at K = 10, student at its step count, same seeded
+episodes) -> HTML report. Every stage writes its usual outputs under ``--out``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dpkit.config import DpkitError, from_dict, save_config
+
+
+@dataclass
+class QuickstartConfig:
+    """Record, train, distill, evaluate and report on a small default."""
+
+    out: str = "quickstart"
+    demos: int = 100
+    train_steps: int = 4000
+    distill_method: str = "progressive"
+    distill_steps_per_stage: int = 300
+    episodes: int = 50
+    seed: int = 0
+    workers: int = 2
+    progress: bool = True
+    train_overrides: dict = field(default_factory=dict)
+    distill_overrides: dict = field(default_factory=dict)
+
+    def validate(self) -> None:
+        if self.demos < 2 or self.train_steps < 1 or self.episodes < 1:
+            raise DpkitError("demos >= 2, train_steps >= 1 and episodes >= 1 are needed")
+
+
+def quickstart(cfg: QuickstartConfig) -> dict:
+    from dpkit.config import merge
+    from dpkit.distill.config import DistillConfig
+    from dpkit.distill.run import distill
+    from dpkit.eval.evaluate import EvalConfig, evaluate
+    from dpkit.policy.config import preset
+    from dpkit.policy.train import TrainConfig, train
+    from dpkit.record.recorder import RecordConfig, record
+    from dpkit.report.report import ReportConfig, write_report
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_config(cfg, out / "quickstart_config.yaml")
+    times = {}
+
+    def stage(name):
+        print(f"\n== {name}", flush=True)
+        return time.perf_counter()
+
+    t = stage(f"record {cfg.demos} smooth demonstrations")
+    data = out / "demos.zarr"
+    if not data.exists():
+        s = record(RecordConfig(out=str(data), expert="smooth", episodes=cfg.demos, seed=cfg.seed,
+                                workers=cfg.workers), progress=cfg.progress)
+        print(f"expert success {s['successes']}/{s['attempts']}")
+    times["record_s"] = time.perf_counter() - t
+
+    t = stage(f"train the tiny state policy ({cfg.train_steps} steps)")
+    run = out / "teacher"
+    tcfg = from_dict(TrainConfig, merge({"data": str(data), "out": str(run), "seed": cfg.seed,
+                                         "progress": cfg.progress, "policy": preset("tiny"),
+                                         "train": {"steps": cfg.train_steps}}, cfg.train_overrides))
+    if not (run / "policy" / "policy.json").exists() or _steps(run) < cfg.train_steps:
+        if (run / "train_state").exists():
+            tcfg.resume = str(run)             # an interrupted quickstart goes on where it stopped
+        train(tcfg)
+    times["train_s"] = time.perf_counter() - t
+
+    t = stage(f"distill to one step ({cfg.distill_method})")
+    student = out / "student"
+    dcfg = from_dict(DistillConfig, merge({"teacher": str(run), "out": str(student), "method": cfg.distill_method,
+                                           "steps_per_stage": cfg.distill_steps_per_stage, "seed": cfg.seed,
+                                           "progress": cfg.progress}, cfg.distill_overrides))
+    if not (student / "policy" / "policy.json").exists():
+        distill(dcfg)
+    times["distill_s"] = time.perf_counter() - t
+
+    t = stage(f"evaluate teacher (K=10) and student on {cfg.episodes} seeded episodes")
+    ev = out / "eval"
+    teacher_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [10], "out": str(ev),
+                                                   "episodes": cfg.episodes, "seed": cfg.seed + 1000,
+                                                   "workers": cfg.workers, "names": ["teacher-k10"],
+                                                   "progress": cfg.progress}))
+    evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [1], "out": str(out / "eval-teacher-k1"),
+                                    "episodes": cfg.episodes, "seed": cfg.seed + 1000, "workers": cfg.workers,
+                                    "names": ["teacher-k1"], "progress": cfg.progress}))
+    student_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(student)], "out": str(out / "eval-student"),
+                                                   "episodes": cfg.episodes, "seed": cfg.seed + 1000,
+                                                   "workers": cfg.workers, "names": ["student"],
+                                                   "progress": cfg.progress}))
+    times["eval_s"] = time.perf_counter() - t
+
+    rep = write_report(ReportConfig(results=[str(ev), str(out / "eval-teacher-k1"), str(out / "eval-student")],
+                                    out=str(out / "report"), title="dpkit quickstart"))
+    total = sum(times.values())
+    print(f"\nquickstart done in {total / 60:.1f} min "
+          + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in times.items()))
+    for s in (teacher_eval["policies"][0], student_eval["policies"][0]):
+        lo, hi = s["ci95"]
+        print(f"  {s['name']:<12} success {100 * s['success_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}], "
+              f"{s['latency_batch1_ms']['median'] if s['latency_batch1_ms'] else float('nan'):.1f} ms per chunk")
+    print(f"report: {Path(rep['html']).resolve()}")
+    return {"report": rep["html"], "times": times}
+
+
+def _steps(run: Path) -> int:
+    import json
+    try:
+        return int(json.loads((run / "policy" / "policy.json").read_text()).get("step", 0))
+    except (OSError, ValueError):
+        return 0
+

@@ -1,0 +1,214 @@
+"""``dpkit report``: compare evaluation results in Markdown and one self-contained HTML page.
+
+The table follows the seed's layout (Tables 5.1-5.5): one row per metric, one column
+per policy, the best value of each row in bold. Figures (success rates with 95 %
+intervals, the trajectory plots of each evaluation) are embedded as base64 PNG, so
+the HTML file can be mailed or archived on its own.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from dpkit.config import DpkitError, save_config  # noqa: E402
+
+
+@dataclass
+class ReportConfig:
+    """Markdown + HTML report comparing evaluation results."""
+
+    results: list[str] = field(default_factory=list)
+    out: str = ""
+    title: str = "dpkit evaluation report"
+
+    def validate(self) -> None:
+        if not self.results:
+            raise DpkitError("report needs at least one evaluation directory (or summary.json)")
+        if not self.out:
+            raise DpkitError("report needs --out DIR")
+
+
+# (label, getter, better: "high" | "low" | None, format)
+def _get(path):
+    def f(p):
+        v = p
+        for k in path:
+            if not isinstance(v, dict) or v.get(k) is None:
+                return None
+            v = v[k]
+        return v
+    return f
+
+
+def _dist(key):
+    def f(p):
+        d = p.get("distillation") or {}
+        v = d.get(key)
+        if v is not None and key == "seconds":
+            return v / 60.0
+        return v
+    return f
+
+
+ROWS = [
+    ("Success rate [%]", lambda p: 100 * p["success_rate"], "high", "{:.1f}"),
+    ("95 % CI [%]", lambda p: p["ci95"], None, "ci"),
+    ("Episodes", _get(["episodes"]), None, "{:d}"),
+    ("Denoising steps K", _get(["steps"]), None, "{}"),
+    ("Mean inference time per chunk [ms]", _get(["latency_ms", "mean"]), "low", "{:.1f}"),
+    ("p95 inference time [ms]", _get(["latency_ms", "p95"]), "low", "{:.1f}"),
+    ("Inference time, batch 1 [ms]", _get(["latency_batch1_ms", "median"]), "low", "{:.1f}"),
+    ("Mean episode time, simulated [s]", _get(["episode_sim_s"]), "low", "{:.2f}"),
+    ("Mean episode time, wall [s]", _get(["episode_wall_s"]), "low", "{:.2f}"),
+    ("Mean trajectory length [steps]", _get(["trajectory_steps"]), "low", "{:.0f}"),
+    ("Executed steps per second", _get(["steps_per_second"]), "high", "{:.0f}"),
+    ("Parameters", _get(["parameters"]), None, "{:,}"),
+    ("Checkpoint size [MB]", _get(["checkpoint_mb"]), None, "{:.1f}"),
+    ("Training loss", _get(["train_loss"]), None, "{:.5f}"),
+    ("Distillation time [min]", _dist("seconds"), "low", "{:.2f}"),
+    ("Distillation loss", _dist("final_loss"), None, "{:.5f}"),
+]
+
+
+def load_results(paths: list[str]) -> list[dict]:
+    policies = []
+    for p in paths:
+        path = Path(p)
+        f = path / "summary.json" if path.is_dir() else path
+        if not f.is_file():
+            raise DpkitError(f"no summary.json in {p}")
+        try:
+            doc = json.loads(f.read_text())
+        except ValueError as exc:
+            raise DpkitError(f"cannot read {f}: {exc}") from None
+        if doc.get("format") != "dpkit-eval" or "policies" not in doc:
+            raise DpkitError(f"{f} is not a dpkit evaluation summary")
+        for pol in doc["policies"]:
+            pol = dict(pol)
+            pol["_dir"] = str(f.parent)
+            policies.append(pol)
+    names = [p["name"] for p in policies]
+    for i, p in enumerate(policies):          # disambiguate equal names from different results
+        if names.count(p["name"]) > 1:
+            p["name"] = f"{p['name']} ({Path(p['_dir']).name})"
+    return policies
+
+
+def _fmt(value, fmt: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if fmt == "ci":
+        return f"{100 * value[0]:.1f}–{100 * value[1]:.1f}"
+    try:
+        return fmt.format(value)
+    except (ValueError, TypeError):
+        return str(value)
+
+
+def table(policies: list[dict]) -> list[list[tuple[str, bool]]]:
+    """Rows of (text, is_best) cells; the first cell of each row is the label."""
+    rows = []
+    for label, get, better, fmt in ROWS:
+        values = [get(p) for p in policies]
+        if all(v is None for v in values):
+            continue
+        best = None
+        nums = [v for v in values if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))]
+        if better and len(nums) > 1 and len(set(nums)) > 1:
+            best = max(nums) if better == "high" else min(nums)
+        rows.append([(label, False)] + [(_fmt(v, fmt), best is not None and v == best) for v in values])
+    return rows
+
+
+def success_figure(policies: list[dict], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(policies) + 1.5), 3.4))
+    xs = range(len(policies))
+    rates = [100 * p["success_rate"] for p in policies]
+    err = [[100 * (p["success_rate"] - p["ci95"][0]) for p in policies],
+           [100 * (p["ci95"][1] - p["success_rate"]) for p in policies]]
+    ax.bar(xs, rates, yerr=err, capsize=4, color="tab:blue", alpha=0.8)
+    ax.set_xticks(list(xs))
+    ax.set_xticklabels([p["name"] for p in policies], rotation=25, ha="right", fontsize=8)
+    ax.set_ylabel("success rate [%] (95 % CI)")
+    ax.set_ylim(0, 100)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _figures(policies: list[dict], out: Path) -> list[tuple[str, Path]]:
+    figs = [("Success rates with 95 % Wilson intervals", success_figure(policies, out / "success.png"))]
+    seen = set()
+    for p in policies:
+        d = Path(p["_dir"])
+        combined = d / "trajectories.png"
+        single = d / p["name"].split(" (")[0] / "trajectories.png"
+        for f, caption in ((combined, f"Cube trajectories ({d.name})"),
+                           (single, f"Cube trajectories: {p['name']}")):
+            if f.is_file() and f not in seen:
+                seen.add(f)
+                figs.append((caption, f))
+                break
+    return figs
+
+
+def write_report(cfg: ReportConfig) -> dict:
+    policies = load_results(cfg.results)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = table(policies)
+    figs = _figures(policies, out)
+    names = [p["name"] for p in policies]
+    # Markdown
+    md = [f"# {cfg.title}", "", "| Metric | " + " | ".join(names) + " |",
+          "|---|" + "---|" * len(names)]
+    for row in rows:
+        md.append("| " + " | ".join(f"**{t}**" if best else t for t, best in row) + " |")
+    md += ["", "Best value per row in bold (where a direction is meaningful).", ""]
+    for caption, f in figs:
+        md += [f"![{caption}]({f.resolve()})", ""]
+    (out / "report.md").write_text("\n".join(md))
+    # HTML, self-contained
+    head = "".join(f"<th>{html.escape(n)}</th>" for n in names)
+    body = []
+    for row in rows:
+        cells = [f"<th scope='row'>{html.escape(row[0][0])}</th>"]
+        cells += [f"<td>{'<b>' + html.escape(t) + '</b>' if best else html.escape(t)}</td>" for t, best in row[1:]]
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    imgs = []
+    for caption, f in figs:
+        data = base64.b64encode(f.read_bytes()).decode()
+        imgs.append(f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,{data}'>"
+                    f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    page = f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>{html.escape(cfg.title)}</title>
+<style>
+body{{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}}
+table{{border-collapse:collapse;margin:1em 0}} th,td{{border:1px solid #bbb;padding:4px 10px;text-align:right}}
+th[scope=row]{{text-align:left;background:#f4f4f4}} thead th{{background:#e8eef7}}
+figure{{display:inline-block;margin:1em}} img{{max-width:100%}} figcaption{{font-size:0.9em;color:#444}}
+</style></head><body>
+<h1>{html.escape(cfg.title)}</h1>
+<table id="results"><thead><tr><th>Metric</th>{head}</tr></thead><tbody>
+{''.join(body)}
+</tbody></table>
+<p>Best value per row in bold. Success rates carry 95 % Wilson intervals.</p>
+{''.join(imgs)}
+</body></html>
+"""
+    (out / "report.html").write_text(page)
+    save_config(cfg, out / "report_config.yaml")
+    return {"markdown": str(out / "report.md"), "html": str(out / "report.html"), "policies": names,
+            "figures": len(figs)}

@@ -1,0 +1,129 @@
+"""Distillation: exact progressive targets, and mode coverage on a toy bimodal task."""
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from diffusers import DDIMScheduler
+
+from dpkit.config import from_dict
+from dpkit.distill.config import DistillConfig
+from dpkit.distill.consistency import ConsistencyPolicy, consistency_distill
+from dpkit.distill.core import run_stage
+from dpkit.distill.progressive import halving_chain, progressive, stage_grids, two_step_target
+from dpkit.policy.config import PolicyConfig
+from dpkit.policy.diffusion import DiffusionModel
+from dpkit.policy.diffusion_policy import DiffusionPolicy
+from dpkit.policy.normalizer import Normalizer
+
+TOY = {"obs": ["state"], "horizon": 4, "n_obs_steps": 2, "n_action_steps": 2,
+       "unet": {"down_dims": [32, 64], "kernel_size": 3, "n_groups": 8, "step_embed_dim": 32},
+       "diffusion": {"prediction_type": "epsilon"}}
+MODES = np.array([[0.7, 0.7], [-0.7, -0.7]])
+
+
+def toy_model(**diffusion) -> DiffusionModel:
+    d = copy.deepcopy(TOY)
+    d["diffusion"].update(diffusion)
+    torch.manual_seed(0)
+    return DiffusionModel(from_dict(PolicyConfig, d), lowdim_dim=2, action_dim=2)
+
+
+def toy_batches(step, g, b=128):
+    """Each chunk is one of two modes, constant over the horizon; the observation is constant."""
+    mode = torch.randint(0, 2, (b,), generator=g)
+    x0 = torch.as_tensor(MODES, dtype=torch.float32)[mode][:, None, :].expand(b, 4, 2)
+    x0 = x0 + 0.03 * torch.randn((b, 4, 2), generator=g)
+    return {}, torch.zeros(b, 2, 2), x0
+
+
+def coverage(samples: torch.Tensor) -> tuple[float, float]:
+    """(share of chunks within 0.2 of a mode, share of the rarer mode among those)."""
+    s = samples.mean(dim=1).numpy()                       # (N, 2)
+    d = np.abs(s[:, None, :] - MODES[None]).max(axis=2)  # (N, 2 modes)
+    near = d.min(axis=1) < 0.2
+    which = d.argmin(axis=1)[near]
+    if not near.any():
+        return 0.0, 0.0
+    return float(near.mean()), float(min((which == 0).mean(), (which == 1).mean()))
+
+
+def test_halving_chain_and_grids():
+    assert halving_chain(16, 1) == [8, 4, 2, 1]
+    model = toy_model()
+    t, mid, nxt = stage_grids(model, 2)
+    assert t.tolist() == [99, 49] and mid.tolist() == [74, 24] and nxt.tolist() == [49, -1]
+
+
+def test_progressive_target_is_two_teacher_ddim_steps():
+    teacher = toy_model()
+    for p in teacher.parameters():
+        p.data.normal_(0, 0.05)                          # any network: the identity is exact
+    cond = torch.randn(6, teacher.encoder.step_dim * 2)
+    n = 5                                                 # student 5 steps, teacher 10 (divides T)
+    t_grid, mid, nxt = stage_grids(teacher, n)
+    k = torch.tensor([0, 1, 2, 3, 4, 4])
+    z = torch.randn(6, 4, 2)
+    target, z_next = two_step_target(teacher, cond, z, t_grid[k], mid[k], nxt[k])
+    # (a) z_next is what diffusers' DDIM gives for two steps of the 10-step sampler.
+    sched = DDIMScheduler(num_train_timesteps=100, beta_schedule="squaredcos_cap_v2", clip_sample=True,
+                          set_alpha_to_one=True, steps_offset=0, timestep_spacing="trailing",
+                          prediction_type="epsilon")
+    sched.set_timesteps(10)
+    for row in range(6):
+        x = z[row:row + 1]
+        start = list(sched.timesteps).index(int(t_grid[k[row]]))
+        for tt in sched.timesteps[start:start + 2]:
+            x = sched.step(teacher.unet(x, tt.expand(1), cond[row:row + 1]), tt, x).prev_sample
+        assert torch.allclose(x, z_next[row:row + 1], atol=1e-5), row
+    # (b) one student DDIM step predicting the target lands exactly on z_next.
+    student = toy_model(prediction_type="sample", clip_sample=False)
+    step = student.ddim_step(target, t_grid[k], nxt[k], z)
+    assert torch.allclose(step, z_next, atol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def toy_teacher():
+    model = toy_model()
+    run_stage(model, lambda im, lo, x0, g: model.loss(im, lo, x0, generator=g), toy_batches, 800,
+              lr=3e-3, weight_decay=0.0, seed=0, stage=0, desc="toy teacher", progress=False)
+    return model
+
+
+@torch.no_grad()
+def _samples(model, steps, sampler, n=256, policy_cls=None):
+    cond = model.encode({}, torch.zeros(n, 2, 2))
+    gens = [torch.Generator().manual_seed(i) for i in range(n)]
+    if policy_cls is not None:
+        return policy_cls._sample(cond, steps, sampler, gens)
+    return model.sample(cond, steps, sampler=sampler, generators=gens)
+
+
+def test_toy_teacher_is_bimodal_at_many_steps_and_fails_at_one(toy_teacher):
+    cov10, rare10 = coverage(_samples(toy_teacher, 10, "ddim"))
+    assert cov10 > 0.9 and rare10 > 0.3                  # both modes at 10 steps
+    cov1, _ = coverage(_samples(toy_teacher, 1, "ddim"))
+    assert cov1 < 0.5                                     # one naive step: off the modes
+
+
+def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher):
+    cfg = DistillConfig(teacher="x", out="y", start_steps=8, final_steps=1, loss="V1", lr=1e-3,
+                        first_stage_factor=2.0, progress=False)
+    student, records = progressive(toy_teacher, toy_batches, 150, cfg, log=lambda *a: None)
+    assert [r["student_steps"] for r in records] == [4, 2, 1]
+    cov, rare = coverage(_samples(student, 1, "ddim_grid"))
+    naive, _ = coverage(_samples(toy_teacher, 1, "ddim"))
+    assert cov > 0.8 and rare > 0.25, (cov, rare)
+    assert cov > naive + 0.3
+
+
+def test_consistency_student_keeps_both_modes(toy_teacher):
+    cfg = DistillConfig(teacher="x", out="y", method="consistency", lr=1e-3, cd_grid=20, progress=False)
+    student, _ = consistency_distill(toy_teacher, toy_batches, 900, cfg, log=lambda *a: None)
+    norm = Normalizer({"ee_pos": {"min": [-1, -1], "max": [1, 1]}, "action": {"min": [-1, -1], "max": [1, 1]}})
+    policy = ConsistencyPolicy(student.cfg, student, norm, {"sigma_data": 0.5})
+    for steps in (1, 3):
+        cov, rare = coverage(_samples(student, steps, None, policy_cls=policy))
+        assert cov > 0.8 and rare > 0.25, (steps, cov, rare)
+    assert isinstance(policy, DiffusionPolicy)

@@ -1,0 +1,84 @@
+"""Evaluation: worker-independent results, resume, crashed workers, latency charging."""
+
+import json
+
+import pytest
+
+from conftest import run_cli
+from dpkit.eval.evaluate import EvalConfig, evaluate
+from dpkit.eval.stats import wilson_interval
+
+KEYS = ("episode", "seed", "success", "steps", "final_dist", "trajectory")
+
+
+def _episodes(out, name):
+    rows = [json.loads(line) for line in (out / name / "episodes.jsonl").read_text().splitlines()]
+    return {r["episode"]: {k: r.get(k) for k in KEYS} for r in rows}
+
+
+def _eval(tiny_policy, out, **kw):
+    cfg = EvalConfig(checkpoints=[str(tiny_policy)], out=str(out), episodes=kw.pop("episodes", 4),
+                     steps=[2], group=2, progress=False, plots=kw.pop("plots", False), **kw)
+    return evaluate(cfg)
+
+
+def test_results_do_not_depend_on_workers(tiny_policy, tmp_path):
+    a = _eval(tiny_policy, tmp_path / "w1", workers=1, plots=True)
+    b = _eval(tiny_policy, tmp_path / "w2", workers=2)
+    name = a["policies"][0]["name"]
+    assert _episodes(tmp_path / "w1", name) == _episodes(tmp_path / "w2", name)
+    p = a["policies"][0]
+    for key in ("success_rate", "ci95", "latency_ms", "latency_batch1_ms", "episode_wall_s", "episode_sim_s",
+                "trajectory_steps", "steps_per_second", "parameters", "checkpoint_mb", "train_loss"):
+        assert p[key] is not None, key
+    assert set(p["latency_ms"]) >= {"mean", "median", "p95"}
+    assert p["ci95"] == list(wilson_interval(p["successes"], p["episodes"]))
+    assert (tmp_path / "w1" / name / "trajectories.png").stat().st_size > 1000
+    assert b["policies"][0]["episodes"] == 4
+
+
+def test_interrupted_evaluation_resumes(tiny_policy, tmp_path):
+    out = tmp_path / "r"
+    full = _eval(tiny_policy, out, workers=1)
+    name = full["policies"][0]["name"]
+    before = _episodes(out, name)
+    lines = (out / name / "episodes.jsonl").read_text().splitlines()
+    (out / name / "episodes.jsonl").write_text("\n".join(lines[:1]) + "\n" + lines[1][:20])  # cut mid-line
+    again = _eval(tiny_policy, out, workers=1)
+    assert _episodes(out, name) == before
+    assert again["policies"][0]["episodes"] == 4
+    with pytest.raises(Exception, match="episodes=4"):
+        _eval(tiny_policy, out, workers=1, episodes=6)
+
+
+def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path, monkeypatch):
+    monkeypatch.setenv("DPKIT_TEST_CRASH_EPISODE", "2")
+    monkeypatch.setenv("DPKIT_TEST_CRASH_MARKER", str(tmp_path / "marker"))
+    s = _eval(tiny_policy, tmp_path / "c", workers=1)
+    p = s["policies"][0]
+    assert p["episodes"] == 4 and p["crashed"] >= 1
+    eps = _episodes(tmp_path / "c", p["name"])
+    assert sorted(eps) == [0, 1, 2, 3] and eps[2]["success"] is False
+
+
+def test_time_critical_charges_fixed_latency(tiny_policy, tmp_path):
+    s = _eval(tiny_policy, tmp_path / "tc", workers=1, episodes=2, variant="time-critical",
+              latency="fixed", fixed_latency_s=0.25)
+    name = s["policies"][0]["name"]
+    rows = [json.loads(line) for line in (tmp_path / "tc" / name / "episodes.jsonl").read_text().splitlines()]
+    for r in rows:
+        assert r["sim_time"] >= r["steps"] * 0.05 + r["calls"] * 0.25 - 1e-6
+        assert r["sim_time"] <= 5.0 + 0.25 + 1e-6
+    assert s["policies"][0]["env"]["time_limit_s"] == 5.0
+
+
+def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
+    code, out, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--steps", "1,2", "--group", "2",
+                              "--workers", "1", "--out", str(tmp_path / "cli"), "--progress", "false"], capsys)
+    assert code == 0, err
+    assert "success" in out and out.count("%") >= 2
+    summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
+    assert [p["steps"] for p in summary["policies"]] == [1, 2]
+    code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--env", "mars",
+                            "--out", str(tmp_path / "x")], capsys)
+    assert code == 2 and "unknown env 'mars'" in err
