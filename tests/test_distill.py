@@ -127,3 +127,30 @@ def test_consistency_student_keeps_both_modes(toy_teacher):
         cov, rare = coverage(_samples(student, steps, None, policy_cls=policy))
         assert cov > 0.8 and rare > 0.25, (steps, cov, rare)
     assert isinstance(policy, DiffusionPolicy)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--method", "progressive", "--start_steps", "4", "--loss", "V4", "--hard_weight", "0.2", "--soft_weight", "0.8"],
+    ["--method", "consistency"],
+    ["--method", "temperature", "--stages", "2"],
+    ["--config", "experiments/distill-staged-config1.yaml"],
+])
+def test_distill_cli_students_record_time_and_loss(tiny_policy, tmp_path, capsys, argv):
+    import json
+    from pathlib import Path
+
+    from conftest import run_cli
+    from dpkit.policy.diffusion_policy import load_policy
+    root = Path(__file__).resolve().parents[1]
+    argv = [a if not a.startswith("experiments/") else str(root / a) for a in argv]
+    out = tmp_path / "student"
+    code, text, err = run_cli(["distill", str(tiny_policy), "--out", str(out), "--steps_per_stage", "2",
+                               "--progress", "false", *argv], capsys)
+    assert code == 0, err
+    meta = json.loads((out / "policy" / "policy.json").read_text())
+    d = meta["distillation"]
+    assert d["seconds"] > 0 and np.isfinite(d["final_loss"]) and d["stages"]
+    pol = load_policy(out)
+    obs = {"ee_pos": np.zeros((2, 2, 2), np.float32), "cube_pose": np.zeros((2, 2, 3), np.float32)}
+    assert pol.predict_chunk(obs).shape == (2, 16, 2)
+    assert pol.default_steps == meta["default_steps"]

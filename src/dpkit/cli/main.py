@@ -20,9 +20,11 @@ COMMANDS = {
     "filter": "write a new store without the worst episodes",
     "train": "train a diffusion policy",
     "distill": "distill a trained policy to few denoising steps",
+    "adapt": "wrap a policy into criticality-adaptive inference (steps and speed)",
     "eval": "closed-loop evaluation of policies",
     "report": "Markdown + HTML report comparing evaluation results",
     "quickstart": "the whole chain on a small default, end to end",
+    "experiment": "run an experiment recipe (record -> train -> distill -> eval -> report)",
     "import": "import episodes from .npz folders or LeRobot datasets",
     "export": "export a store to another format",
 }
@@ -45,6 +47,8 @@ def _module(name: str):
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help", "help"):
+        import signal
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)
         _print_help()
         sys.exit(0 if argv else 2)
     if argv[0] == "--version":
@@ -63,6 +67,8 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(2)
         raise
     if any(a in ("-h", "--help") for a in rest):
+        import signal
+        signal.signal(signal.SIGPIPE, signal.SIG_DFL)      # `dpkit x --help | head` is not an error
         print(f"usage: dpkit {name} {getattr(mod, 'USAGE', '[options]')}")
         doc = (mod.Config.__doc__ or "").strip()
         if doc:

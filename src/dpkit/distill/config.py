@@ -38,6 +38,7 @@ class DistillConfig:
     # Iterations: ``steps_per_stage`` when > 0, else ``epochs_per_stage`` epochs of the data.
     epochs_per_stage: float = 15.0
     steps_per_stage: int = 0
+    epochs_scale: float = 1.0          # multiplies every epoch count (the seed's epochs at small size)
     # progressive (Salimans & Ho 2022)
     start_steps: int = 16              # the teacher's sampler steps the chain starts from
     final_steps: int = 1               # halve down to this (2 or 1)

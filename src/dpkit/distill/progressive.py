@@ -97,8 +97,10 @@ def make_student(teacher: DiffusionModel, prediction_type: str, final_tanh: bool
 
 
 def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: DistillConfig,
-                log=print) -> tuple[DiffusionModel, list[dict]]:
-    """Run the halving chain; returns the final student and one record per stage."""
+                log=print, on_stage=None) -> tuple[DiffusionModel, list[dict]]:
+    """Run the halving chain; returns the final student and one record per stage.
+    ``on_stage(student, steps, record)`` is called after every stage (to keep e.g. the
+    2-step student of a chain that goes on to 1)."""
     pt = cfg.student_prediction
     student = make_student(teacher, pt, cfg.final_tanh)
     current = frozen_copy(teacher)
@@ -121,5 +123,7 @@ def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: Dis
                          f"progressive {2 * n}->{n}", cfg.progress)
         records.append({"stage": s, "teacher_steps": 2 * n, "student_steps": n, "iterations": iters, "loss": loss})
         log(f"  stage {s}: {2 * n} -> {n} steps, {iters} iterations, loss {loss:.5f}")
+        if on_stage is not None:
+            on_stage(student, n, records[-1])
         current = frozen_copy(student)
     return student, records

@@ -25,12 +25,13 @@ from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy, load_policy
 
 
-def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: DistillConfig, log=print):
+def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: DistillConfig, log=print,
+                  on_stage=None):
     """Run ``cfg.method`` on the teacher's model; returns (student model, stage records, kind, steps)."""
-    iters = cfg.steps_per_stage or int(round(cfg.epochs_per_stage * per_epoch))
+    iters = cfg.steps_per_stage or max(1, int(round(cfg.epochs_per_stage * cfg.epochs_scale * per_epoch)))
     model = teacher.model
     if cfg.method == "progressive":
-        student, records = progressive(model, batches, iters, cfg, log)
+        student, records = progressive(model, batches, iters, cfg, log, on_stage=on_stage)
         return student, records, "diffusion", cfg.final_steps, "ddim_grid"
     if cfg.method in ("temperature", "staged"):
         stages = temperature_schedule(cfg, iters) if cfg.method == "temperature" else cfg.schedule
@@ -56,19 +57,32 @@ def distill(cfg: DistillConfig) -> dict:
     torch.manual_seed(cfg.seed)
     print(f"distilling {resolve(cfg.teacher)} ({teacher.parameters:,} parameters) by '{cfg.method}' "
           f"on {data_path}", flush=True)
+    out = Path(cfg.out)
     t0 = time.perf_counter()
-    student_model, records, kind, steps, sampler = distill_model(teacher, batches, per_epoch, cfg)
+    history: list[dict] = []
+
+    def student_meta(kind, sampler, steps, records, seconds):
+        meta = copy.deepcopy(teacher.meta)
+        meta.update({"kind": kind, "sampler": sampler, "default_steps": steps, "git_commit": git_commit(),
+                     "sigma_data": cfg.sigma_data,
+                     "distillation": {"method": cfg.method, "seconds": seconds, "final_loss": records[-1]["loss"],
+                                      "stages": records, "teacher": str(resolve(cfg.teacher)),
+                                      "teacher_train_seconds": teacher.meta.get("train_seconds"),
+                                      "config": to_dict(cfg)}})
+        return meta
+
+    def on_stage(model, steps, record):
+        # Every stage of a progressive chain is a student of its own (e.g. the 2-step one).
+        history.append(record)
+        meta = student_meta("diffusion", "ddim_grid", steps, list(history), time.perf_counter() - t0)
+        DiffusionPolicy(model.cfg, model, teacher.normalizer, meta).save(out / f"steps-{steps}")
+
+    student_model, records, kind, steps, sampler = distill_model(teacher, batches, per_epoch, cfg,
+                                                                 on_stage=on_stage)
     seconds = time.perf_counter() - t0
-    meta = copy.deepcopy(teacher.meta)
-    meta.update({"kind": kind, "sampler": sampler, "default_steps": steps, "git_commit": git_commit(),
-                 "sigma_data": cfg.sigma_data,
-                 "distillation": {"method": cfg.method, "seconds": seconds, "final_loss": records[-1]["loss"],
-                                  "stages": records, "teacher": str(resolve(cfg.teacher)),
-                                  "teacher_train_seconds": teacher.meta.get("train_seconds"),
-                                  "config": to_dict(cfg)}})
+    meta = student_meta(kind, sampler, steps, records, seconds)
     cls = ConsistencyPolicy if kind == "consistency" else DiffusionPolicy
     student = cls(student_model.cfg, student_model, teacher.normalizer, meta)
-    out = Path(cfg.out)
     student.save(out / "policy")
     save_config(cfg, out / "distill_config.yaml")
     share = None

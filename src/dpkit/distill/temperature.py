@@ -57,7 +57,7 @@ def temperature_distill(teacher: DiffusionModel, batches, stages: list[StageConf
             return cfg.hard_weight * ((eps_s - noise) ** 2).mean() + \
                 cfg.soft_weight * (((eps_s - eps_t) / tau) ** 2).mean()
 
-        iters = stage.steps or int(math.ceil(stage.epochs * per_epoch))
+        iters = stage.steps or max(1, int(math.ceil(stage.epochs * cfg.epochs_scale * per_epoch)))
         loss = run_stage(student, loss_fn, batches, iters, stage.lr, cfg.weight_decay, cfg.seed, s,
                          f"{cfg.method} stage {s} T={tau:g}", cfg.progress)
         records.append({"stage": s, "temperature": tau, "num_train_timesteps": stage.num_train_timesteps,

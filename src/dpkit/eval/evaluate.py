@@ -38,7 +38,7 @@ VARIANTS = ("push", "time-critical", "checkpoint")
 class EvalConfig:
     """Evaluate policies in closed loop over seeded episodes."""
 
-    checkpoints: list[str] = field(default_factory=list)
+    checkpoints: list[str] = field(default_factory=list)     # CKPT or CKPT@K
     out: str = ""
     episodes: int = 100
     steps: list[int] = field(default_factory=list)     # denoising steps; several: one entry each
@@ -53,6 +53,7 @@ class EvalConfig:
     trajectories: bool = True
     progress: bool = True
     threads: int = 1                # torch threads per worker (results depend on it, not on workers)
+    action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
     plots: bool = True
 
     def validate(self) -> None:
@@ -105,11 +106,15 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
     k = 0
     from dpkit.policy.diffusion_policy import load_policy
     for ckpt in cfg.checkpoints:
+        own_steps = None
+        head, at, tail = ckpt.rpartition("@")       # CKPT@K: this checkpoint at K steps
+        if at and tail.isdigit() and not Path(ckpt).exists():
+            ckpt, own_steps = head, [int(tail)]
         meta = read_meta(ckpt)
         p = resolve(ckpt)
         load_policy(p)          # fail here, in one line, not later inside a worker
         stem = p.parent.name if p.name == "policy" else p.name
-        for steps in steps_list:
+        for steps in own_steps or steps_list:
             if k < len(cfg.names):
                 name = cfg.names[k]
             else:
@@ -125,14 +130,22 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
 
 
 # ---------------------------------------------------------------- workers
-def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, tasks, results, bench):
+def _load(ckpt, action_steps):
+    from dpkit.policy.diffusion_policy import load_policy
+    policy = load_policy(ckpt)
+    if action_steps:
+        policy.n_action_steps = int(action_steps)
+    return policy
+
+
+def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, action_steps, tasks, results,
+                 bench):
     try:
         import torch
         torch.set_num_threads(max(1, threads))
         from dpkit.envs.push_cube import PushCubeEnv
         from dpkit.eval.rollout import run_group
-        from dpkit.policy.diffusion_policy import load_policy
-        policy = load_policy(ckpt)
+        policy = _load(ckpt, action_steps)
         env_cfg = from_dict(PushCubeConfig, env_dict)
         envs = [PushCubeEnv(env_cfg) for _ in range(group_size)]
         if bench:
@@ -203,8 +216,7 @@ def _run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, l
         torch.set_num_threads(threads)
         from dpkit.envs.push_cube import PushCubeEnv
         from dpkit.eval.rollout import run_group
-        from dpkit.policy.diffusion_policy import load_policy
-        policy = load_policy(entry.checkpoint)
+        policy = _load(entry.checkpoint, cfg.action_steps)
         envs = [PushCubeEnv(env_cfg) for _ in range(cfg.group)]
         bench = _batch1_latency(policy, envs[0], entry.steps)
         for gid, episodes in groups:
@@ -217,7 +229,7 @@ def _run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, l
     results = ctx.Queue()
     crash_hook = (os.environ.get("DPKIT_TEST_CRASH_EPISODE"),
                   os.environ.get("DPKIT_TEST_CRASH_MARKER", "dpkit-crash-marker"))
-    args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, threads, crash_hook)
+    args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, threads, crash_hook, cfg.action_steps)
     workers = {w: _Worker(ctx, w, args, results) for w in range(workers_n)}
     pending = list(groups)
     episodes_of = dict(groups)

@@ -46,9 +46,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
         actions = policy.act(batch, active=active, steps=steps)
         charged: dict[int, float] = {}
         for call in policy.last_calls:
-            info = {k: v for k, v in call.items() if k not in ("envs",)}
-            for i in call["envs"]:
-                tracks[i]["calls"].append(info)
+            for i, row in zip(call["envs"], call["rows"]):
+                tracks[i]["calls"].append({"latency_s": call["latency_s"], "batch": call["batch"], **row})
                 charged[i] = call["latency_s"]
         finished = []
         for row, i in enumerate(active):

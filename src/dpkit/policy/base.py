@@ -87,6 +87,9 @@ class Policy:
             start = self.n_obs_steps - 1
             for row, i in enumerate(need):
                 self._queue[i].extend(chunk[row, start:start + self.n_action_steps])
-            self.last_calls.append({"envs": need, "latency_s": latency, "batch": len(need),
-                                    **getattr(self, "last_info", {})})
+            # Per-env facts of the call: scalars apply to every env, sequences hold one value per row.
+            info = getattr(self, "last_info", {})
+            rows = [{k: (v[r] if isinstance(v, (list, tuple, np.ndarray)) else v) for k, v in info.items()}
+                    for r in range(len(need))]
+            self.last_calls.append({"envs": need, "latency_s": latency, "batch": len(need), "rows": rows})
         return np.stack([self._queue[i].popleft() for i in active])

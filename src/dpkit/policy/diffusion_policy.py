@@ -95,6 +95,9 @@ def load_policy(path) -> Policy:
     """Load any dpkit policy checkpoint (teacher or student) by its recorded kind."""
     meta = read_meta(path)
     kind = meta.get("kind", "diffusion")
+    if kind == "adaptive":
+        from dpkit.adapt.run import load_adaptive
+        return load_adaptive(resolve(path), meta)
     if kind not in ("diffusion", "consistency"):
         raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")
     cfg = from_dict(PolicyConfig, meta["policy_config"])

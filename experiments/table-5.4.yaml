@@ -1,0 +1,47 @@
+# The seed's Table 5.4: at K = 2 (and 1) -- the undistilled teacher, temperature without
+# scaling (Dest1), staged configs 1 and 2 (Dest2), progressive (Dest3), and consistency.
+#   dpkit experiment experiments/table-5.4.yaml --size small     # this 2-core CPU machine
+#   dpkit experiment experiments/table-5.4.yaml --size full      # a GPU: the seed's sizes
+name: table-5.4
+sizes:
+  # The seed's epoch counts, scaled by epochs_scale (same relative budgets for every method).
+  small: {demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2, epochs_scale: 0.1}
+  full:  {demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, epochs_scale: 1.0}
+steps:
+  - record: {name: smooth, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
+  - train:
+      name: teacher
+      data: smooth
+      preset: "${preset}"
+      obs: [state]
+      seed: 0
+      policy: {action_key: ee_target, unet: {down_dims: [32, 64, 128]}}
+      train: {steps: "${train_steps}", lr: "${lr}"}
+  - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: dest1, teacher: teacher, config: distill-temperature.yaml, scale_temperature: false,
+              epochs_scale: "${epochs_scale}"}
+  - distill: {name: dest2-c1, teacher: teacher, config: distill-staged-config1.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: dest2-c2, teacher: teacher, config: distill-staged-config2.yaml, epochs_scale: "${epochs_scale}"}
+  - eval:
+      name: k10
+      checkpoints: [teacher]
+      steps: [10]
+      names: [teacher-K10]
+      episodes: "${episodes}"
+      workers: "${workers}"
+  - eval:
+      name: k2
+      checkpoints: [teacher, dest1, dest2-c1, dest2-c2, dest3-pd/steps-2, consistency]
+      steps: [2]
+      names: [original-K2, dest1-K2, dest2-c1-K2, dest2-c2-K2, dest3-K2, consistency-K2]
+      episodes: "${episodes}"
+      workers: "${workers}"
+  - eval:
+      name: k1
+      checkpoints: [teacher, dest3-pd, consistency]
+      steps: [1]
+      names: [original-K1, dest3-K1, consistency-K1]
+      episodes: "${episodes}"
+      workers: "${workers}"
+  - report: {name: report, results: [k10, k2, k1], title: "Table 5.4: distillation to 2 and 1 steps"}

@@ -1,0 +1,1 @@
+"""Adaptive inference: criticality-driven denoising steps and robot speed."""

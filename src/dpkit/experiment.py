@@ -1,0 +1,188 @@
+"""``dpkit experiment RECIPE``: a whole experiment (record -> train -> distill -> eval -> report)
+from one recipe file, at a named size.
+
+A recipe is YAML::
+
+    name: table-5.4
+    sizes:
+      small: {demos: 199, train_steps: 15000, episodes: 500}
+      full:  {demos: 199, train_steps: 200000, episodes: 1000}
+    steps:
+      - record: {name: smooth, expert: smooth, episodes: "${demos}"}
+      - train:  {name: teacher, data: smooth, train: {steps: "${train_steps}"}}
+      - distill: {name: pd, teacher: teacher, config: distill-progressive.yaml}
+      - eval:   {name: k2, checkpoints: [teacher, pd/steps-2], steps: [2], episodes: "${episodes}"}
+      - report: {name: report, results: [k2]}
+
+``${var}`` is replaced by the size's value (text substitution, then the value is
+read as YAML: nothing is executed). Names refer to earlier steps' outputs under
+``--out``; a step whose output exists is skipped, so an interrupted experiment
+goes on where it stopped. ``config:`` in a step merges a recipe file (relative to
+the experiment file) below the step's own keys.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from dpkit.config import DpkitError, from_dict, load_recipe, merge, save_config
+
+KINDS = ("record", "train", "distill", "eval", "report", "score")
+_VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+@dataclass
+class ExperimentConfig:
+    """Run an experiment recipe (record -> train -> distill -> eval -> report)."""
+
+    recipe: str = ""
+    size: str = "small"
+    out: str = ""
+    progress: bool = True
+    only: str = ""            # run just the step of this name (and nothing after)
+
+    def validate(self) -> None:
+        if not self.recipe:
+            raise DpkitError("experiment needs a recipe file")
+
+
+def substitute(value, variables: dict):
+    if isinstance(value, dict):
+        return {k: substitute(v, variables) for k, v in value.items()}
+    if isinstance(value, list):
+        return [substitute(v, variables) for v in value]
+    if isinstance(value, str) and "${" in value:
+        def repl(m):
+            if m.group(1) not in variables:
+                raise DpkitError(f"recipe uses ${{{m.group(1)}}}, which the size does not define")
+            return str(variables[m.group(1)])
+        text = _VAR.sub(repl, value)
+        return yaml.safe_load(text) if _VAR.fullmatch(value) else text
+    return value
+
+
+class Runner:
+    def __init__(self, cfg: ExperimentConfig):
+        self.cfg = cfg
+        self.path = Path(cfg.recipe)
+        doc = load_recipe(self.path)
+        sizes = doc.get("sizes", {})
+        if cfg.size not in sizes:
+            raise DpkitError(f"recipe {self.path} has no size '{cfg.size}' (sizes: {', '.join(sizes) or 'none'})")
+        self.vars = dict(sizes[cfg.size] or {})
+        self.steps = substitute(doc.get("steps", []), self.vars)
+        self.name = doc.get("name", self.path.stem)
+        self.out = Path(cfg.out or f"runs/{self.name}-{cfg.size}")
+        self.outputs: dict[str, Path] = {}
+
+    def ref(self, name: str) -> str:
+        """An earlier step's output (``name``, ``name/sub``, ``name@K``) or a plain path."""
+        name, at, k = str(name).partition("@")
+        if at:
+            return self.ref(name) + "@" + k
+        head, _, tail = str(name).partition("/")
+        if head in self.outputs:
+            p = self.outputs[head]
+            return str(p / tail) if tail else str(p)
+        return str(name)
+
+    def step_config(self, body: dict) -> dict:
+        body = dict(body)
+        if "config" in body:
+            body = merge(load_recipe(self.path.parent / body.pop("config")), body)
+        body.pop("name", None)
+        body.setdefault("progress", self.cfg.progress)
+        return body
+
+    def run(self) -> dict:
+        self.out.mkdir(parents=True, exist_ok=True)
+        save_config(self.cfg, self.out / "experiment_config.yaml")
+        (self.out / "recipe.yaml").write_text(yaml.safe_dump({"size": self.cfg.size, "vars": self.vars,
+                                                              "steps": self.steps}, sort_keys=False))
+        log = {"experiment": self.name, "size": self.cfg.size, "steps": []}
+        for item in self.steps:
+            if len(item) != 1 or next(iter(item)) not in KINDS:
+                raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
+            kind, body = next(iter(item.items()))
+            name = body.get("name", kind)
+            t0 = time.perf_counter()
+            done = self._run_step(kind, name, self.step_config(body))
+            log["steps"].append({"kind": kind, "name": name, "seconds": time.perf_counter() - t0,
+                                 "skipped": done, "output": str(self.outputs[name])})
+            (self.out / "experiment_log.json").write_text(json.dumps(log, indent=1))
+            if self.cfg.only and name == self.cfg.only:
+                break
+        return log
+
+    def _run_step(self, kind: str, name: str, body: dict) -> bool:
+        """Run one step; True when it was skipped because its output exists."""
+        print(f"\n== {self.name} [{self.cfg.size}]: {kind} {name}", flush=True)
+        if kind == "record":
+            from dpkit.record.recorder import RecordConfig, record
+            out = self.out / f"{name}.zarr"
+            self.outputs[name] = out
+            if out.exists():
+                return True
+            record(from_dict(RecordConfig, {**body, "out": str(out)}), progress=body.get("progress", True))
+        elif kind == "score":
+            from dpkit.cli.score import Config as ScoreConfig, run as run_score
+            out = self.out / name
+            self.outputs[name] = out
+            if (out / "scores.json").exists():
+                return True
+            body = {**body, "data": [self.ref(d) for d in body.get("data", [])], "out": str(out)}
+            body.pop("progress", None)
+            run_score(from_dict(ScoreConfig, body))
+        elif kind == "train":
+            from dpkit.policy.config import preset
+            from dpkit.policy.train import TrainConfig, train
+            out = self.out / name
+            self.outputs[name] = out
+            steps = int(body.get("train", {}).get("steps", 0) or 0)
+            if (out / "policy" / "policy.json").exists():
+                meta = json.loads((out / "policy" / "policy.json").read_text())
+                if meta.get("step", 0) >= steps:
+                    return True
+            body = merge({"policy": preset(body.get("preset", "tiny"))}, body)
+            body["data"] = self.ref(body["data"])
+            body["out"] = str(out)
+            if (out / "train_state" / "state.json").exists():
+                body["resume"] = str(out)
+            train(from_dict(TrainConfig, body))
+        elif kind == "distill":
+            from dpkit.distill.config import DistillConfig
+            from dpkit.distill.run import distill
+            out = self.out / name
+            self.outputs[name] = out
+            if (out / "policy" / "policy.json").exists():
+                return True
+            body = {**body, "teacher": self.ref(body["teacher"]), "out": str(out)}
+            if "data" in body:
+                body["data"] = self.ref(body["data"])
+            distill(from_dict(DistillConfig, body))
+        elif kind == "eval":
+            from dpkit.eval.evaluate import EvalConfig, evaluate
+            out = self.out / name
+            self.outputs[name] = out
+            body = {**body, "checkpoints": [self.ref(c) for c in body["checkpoints"]], "out": str(out)}
+            evaluate(from_dict(EvalConfig, body))      # resumes by itself
+        elif kind == "report":
+            from dpkit.report.report import ReportConfig, write_report
+            out = self.out / name
+            self.outputs[name] = out
+            body = {**body, "results": [self.ref(r) for r in body["results"]], "out": str(out)}
+            body.pop("progress", None)
+            r = write_report(from_dict(ReportConfig, body))
+            print(f"report: {r['html']}")
+        return False
+
+
+def run_experiment(cfg: ExperimentConfig) -> dict:
+    cfg.validate()
+    return Runner(cfg).run()

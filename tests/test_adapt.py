@@ -1,0 +1,72 @@
+"""Adaptive inference: criticality from coverage, steps/speed per call, logged in evaluation."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
+from dpkit.adapt.criticality import CriticalityEstimator
+from dpkit.data.store import EpisodeStore
+from dpkit.policy.diffusion_policy import load_policy
+
+
+def _line_store(tmp_path):
+    """Demonstrations with the cube only on the line y = 0, x in [0.3, 0.6]."""
+    s = EpisodeStore.create(tmp_path / "line.zarr", {"env_config": {}})
+    rng = np.random.default_rng(0)
+    for e in range(6):
+        x = np.linspace(0.3, 0.6, 50)
+        cube = np.stack([x, 0.002 * rng.normal(size=50), np.zeros(50)], 1).astype(np.float32)
+        ee = (cube[:, :2] - [0.04, 0.0]).astype(np.float32)
+        s.append_episode({"cube_pose": cube, "ee_pos": ee})
+    return s
+
+
+def test_criticality_is_low_on_the_data_and_high_off_it(tmp_path):
+    est = CriticalityEstimator.fit(_line_store(tmp_path))
+    on = est(np.array([[0.45, 0.0]]), np.array([[0.41, 0.0]]))
+    off = est(np.array([[0.45, 0.3]]), np.array([[0.41, 0.3]]))
+    assert on[0] < 0.2 and off[0] == 1.0
+    t = time.perf_counter()
+    for _ in range(200):
+        est(np.array([[0.45, 0.1]]), np.array([[0.41, 0.1]]))
+    assert (time.perf_counter() - t) / 200 < 2e-3          # cheap at run time
+    est.save(tmp_path)
+    again = CriticalityEstimator.load(tmp_path)
+    assert np.allclose(again(np.array([[0.45, 0.3]]), np.array([[0.41, 0.3]])), off)
+
+
+def test_adaptive_policy_maps_criticality_to_steps_and_speed(tiny_policy, tmp_path):
+    base = load_policy(tiny_policy)
+    est = CriticalityEstimator.fit(_line_store(tmp_path))
+    pol = AdaptivePolicy(base, AdaptiveConfig(base_steps=1, max_steps=5, min_speed=0.5), estimator=est)
+    obs = {"ee_pos": np.array([[[0.41, 0.0]] * 2, [[0.41, 0.3]] * 2], np.float32),
+           "cube_pose": np.array([[[0.45, 0.0, 0.0]] * 2, [[0.45, 0.3, 0.0]] * 2], np.float32)}
+    chunk = pol.predict_chunk(obs)
+    assert chunk.shape == (2, 16, 2)
+    info = pol.last_info
+    assert info["steps"][0] == 1 and info["steps"][1] == 5
+    assert info["speed"][0] == pytest.approx(1.0, abs=0.1) and info["speed"][1] == pytest.approx(0.5)
+    assert info["nfe"] == [1, 5]
+    conf = AdaptivePolicy(base, AdaptiveConfig(source="confidence", base_steps=1, max_steps=3, probes=2))
+    conf.predict_chunk(obs)
+    assert all(1 <= k <= 3 for k in conf.last_info["steps"]) and conf.last_info["nfe"][0] >= 2
+
+
+def test_adapt_cli_and_eval_log_every_call(tiny_policy, tmp_path, capsys):
+    out = tmp_path / "adaptive"
+    code, text, err = run_cli(["adapt", str(tiny_policy), "--out", str(out), "--adaptive.max_steps", "3",
+                               "--adaptive.min_speed", "0.6"], capsys)
+    assert code == 0, err
+    code, text, err = run_cli(["eval", str(out), "--episodes", "2", "--group", "2", "--workers", "1",
+                               "--out", str(tmp_path / "ev"), "--progress", "false"], capsys)
+    assert code == 0, err
+    summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
+    name = summary["policies"][0]["name"]
+    rows = [json.loads(r) for r in (tmp_path / "ev" / name / "episodes.jsonl").read_text().splitlines()]
+    log = rows[0]["call_log"]
+    assert len(log) == rows[0]["calls"] and {"steps", "criticality", "speed"} <= set(log[0])
+    assert 1.0 <= summary["policies"][0]["nfe_per_call"] <= 3.0
