@@ -4,9 +4,13 @@
 #   dpkit experiment experiments/table-5.4.yaml --size full      # a GPU: the seed's sizes
 name: table-5.4
 sizes:
-  # The seed's epoch counts, scaled by epochs_scale (same relative budgets for every method).
-  small: {demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2, epochs_scale: 0.1}
-  full:  {demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, epochs_scale: 1.0}
+  # full: the seed's epoch counts. small (2-core CPU): progressive 1500 iterations per stage
+  # (the first, which also re-parametrises eps -> sample, twice that), consistency 6000;
+  # the temperature family at 0.047 x the seed's epochs = 1000 iterations per 50 epochs.
+  small: {unet_dims: [32, 64, 128], demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2,
+          pd_steps: 1500, cd_steps: 6000, epochs_scale: 0.047}
+  full:  {unet_dims: [256, 512, 1024], demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
+          pd_steps: 0, cd_steps: 0, epochs_scale: 1.0}
 steps:
   - record: {name: smooth, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
   - train:
@@ -15,10 +19,10 @@ steps:
       preset: "${preset}"
       obs: [state]
       seed: 0
-      policy: {action_key: ee_target, unet: {down_dims: [32, 64, 128]}}
+      policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
       train: {steps: "${train_steps}", lr: "${lr}"}
-  - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, epochs_scale: "${epochs_scale}"}
-  - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, steps_per_stage: "${pd_steps}"}
+  - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, steps_per_stage: "${cd_steps}"}
   - distill: {name: dest1, teacher: teacher, config: distill-temperature.yaml, scale_temperature: false,
               epochs_scale: "${epochs_scale}"}
   - distill: {name: dest2-c1, teacher: teacher, config: distill-staged-config1.yaml, epochs_scale: "${epochs_scale}"}

@@ -5,15 +5,15 @@ name: table-5.5
 sizes:
   # Latency: the seed's RTX-3080 times (~0.053 s per chunk) as a fixed charge, so that
   # the result does not depend on this CPU; `latency: measured` charges real wall time.
-  small: {demos: 400, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2,
+  small: {unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2,
           epochs_scale: 0.1, latency: fixed, latency_s: 0.053}
-  full:  {demos: 400, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
+  full:  {unet_dims: [256, 512, 1024], demos: 400, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
           epochs_scale: 1.0, latency: measured, latency_s: 0.0}
 steps:
   - record: {name: demos, variant: time-critical, expert: fast, episodes: "${demos}", seed: 0,
              workers: "${workers}"}
   - train: {name: teacher, data: demos, preset: "${preset}", obs: [state], seed: 0,
-            policy: {unet: {down_dims: [32, 64, 128]}}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - distill: {name: dest3, teacher: teacher, config: distill-progressive.yaml, loss: V4,
               hard_weight: 0.2, soft_weight: 0.8, epochs_scale: "${epochs_scale}"}
   - eval: {name: tc, checkpoints: ["teacher@1", dest3, dest3/steps-2],

@@ -29,7 +29,7 @@ SMALL = SMALL_POLICY
 def stores(tmp_path_factory):
     root = tmp_path_factory.mktemp("stores")
     state = root / "state.zarr"
-    record(RecordConfig(out=str(state), episodes=3, workers=1), progress=False)
+    record(RecordConfig(out=str(state), episodes=2, workers=1), progress=False)
     rgb = root / "rgb.zarr"
     record(RecordConfig(out=str(rgb), episodes=2, workers=1, obs=("state", "rgb"),
                         env=PushCubeConfig(image_size=32)), progress=False)
@@ -37,14 +37,8 @@ def stores(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def trained(stores, tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "state"
-    from dpkit.cli.main import main
-    with pytest.raises(SystemExit) as e:
-        main(["train", "--data", str(stores[0]), "--out", str(out), "--train.steps", "12",
-              "--train.ckpt_every", "6", "--train.val_every", "6", *SMALL])
-    assert e.value.code == 0
-    return out
+def trained(tiny_policy):
+    return tiny_policy
 
 
 def test_presets_build_and_count_parameters():

@@ -129,7 +129,8 @@ class Runner:
             self.outputs[name] = out
             if out.exists():
                 return True
-            record(from_dict(RecordConfig, {**body, "out": str(out)}), progress=body.get("progress", True))
+            progress = body.pop("progress", True)
+            record(from_dict(RecordConfig, {**body, "out": str(out)}), progress=progress)
         elif kind == "score":
             from dpkit.cli.score import Config as ScoreConfig, run as run_score
             out = self.out / name
@@ -140,7 +141,7 @@ class Runner:
             body.pop("progress", None)
             run_score(from_dict(ScoreConfig, body))
         elif kind == "train":
-            from dpkit.policy.config import preset
+            from dpkit.policy.config import preset, train_preset
             from dpkit.policy.train import TrainConfig, train
             out = self.out / name
             self.outputs[name] = out
@@ -149,7 +150,8 @@ class Runner:
                 meta = json.loads((out / "policy" / "policy.json").read_text())
                 if meta.get("step", 0) >= steps:
                     return True
-            body = merge({"policy": preset(body.get("preset", "tiny"))}, body)
+            name_ = body.get("preset", "tiny")
+            body = merge({"policy": preset(name_), "train": train_preset(name_)}, body)
             body["data"] = self.ref(body["data"])
             body["out"] = str(out)
             if (out / "train_state" / "state.json").exists():

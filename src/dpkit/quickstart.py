@@ -20,9 +20,9 @@ class QuickstartConfig:
 
     out: str = "quickstart"
     demos: int = 100
-    train_steps: int = 4000
+    train_steps: int = 3000
     distill_method: str = "progressive"
-    distill_steps_per_stage: int = 300
+    distill_steps_per_stage: int = 250
     episodes: int = 50
     seed: int = 0
     workers: int = 2
@@ -40,7 +40,7 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     from dpkit.distill.config import DistillConfig
     from dpkit.distill.run import distill
     from dpkit.eval.evaluate import EvalConfig, evaluate
-    from dpkit.policy.config import preset
+    from dpkit.policy.config import preset, train_preset
     from dpkit.policy.train import TrainConfig, train
     from dpkit.record.recorder import RecordConfig, record
     from dpkit.report.report import ReportConfig, write_report
@@ -66,7 +66,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     run = out / "teacher"
     tcfg = from_dict(TrainConfig, merge({"data": str(data), "out": str(run), "seed": cfg.seed,
                                          "progress": cfg.progress, "policy": preset("tiny"),
-                                         "train": {"steps": cfg.train_steps}}, cfg.train_overrides))
+                                         "train": {**train_preset("tiny"), "steps": cfg.train_steps}},
+                                        cfg.train_overrides))
     if not (run / "policy" / "policy.json").exists() or _steps(run) < cfg.train_steps:
         if (run / "train_state").exists():
             tcfg.resume = str(run)             # an interrupted quickstart goes on where it stopped

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from dpkit.config import DpkitError, load_recipe, merge
-from dpkit.policy.config import preset
+from dpkit.policy.config import preset, train_preset
 from dpkit.policy.train import TrainConfig, train
 
 Config = TrainConfig
@@ -30,7 +30,8 @@ def base(argv: list[str]) -> dict:
         if not saved.is_file():
             raise DpkitError(f"nothing to resume in {resume} (no train_config.yaml)")
         return merge(load_recipe(saved), {"resume": resume})
-    return {"policy": preset(_flag(argv, "preset") or "tiny")}
+    name = _flag(argv, "preset") or "tiny"
+    return {"policy": preset(name), "train": train_preset(name)}
 
 
 def run(cfg: TrainConfig) -> int:

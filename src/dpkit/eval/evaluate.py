@@ -205,6 +205,12 @@ def _context():
     return mp.get_context("spawn")
 
 
+def crashed_result(idx: int, seed: int) -> dict:
+    return {"episode": idx, "seed": seed, "success": False, "crashed": True, "steps": 0, "sim_time": 0.0,
+            "wall_time": 0.0, "final_dist": float("nan"), "cube_path": 0.0, "ee_path": 0.0, "calls": 0,
+            "latencies_ms": [], "nfe": 0, "batch": []}
+
+
 def _run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, list]], cfg: EvalConfig,
                 on_result, bar) -> dict:
     """Run groups on worker processes; ``on_result(result)`` for every episode."""
@@ -247,39 +253,47 @@ def _run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, l
             w.group = None
             w.tasks.put(None)
 
+    def handle(msg) -> None:
+        nonlocal bench
+        kind, wid, gid, payload = msg
+        if kind == "error":
+            raise DpkitError(f"evaluation worker failed: {payload}")
+        if kind == "bench":
+            bench = payload
+        elif kind == "ready" and wid in workers:
+            workers[wid].ready = True
+            assign(workers[wid])
+        elif kind == "episode":
+            seen[gid].add(payload["episode"])
+            on_result(payload)
+        elif kind == "group_done":
+            done_groups.add(gid)
+            if wid in workers:
+                assign(workers[wid])
+
     try:
         while len(done_groups) < len(groups):
             try:
-                kind, wid, gid, payload = results.get(timeout=0.5)
+                handle(results.get(timeout=0.5))
             except queue.Empty:
-                kind = None
-            if kind == "error":
-                raise DpkitError(f"evaluation worker failed: {payload}")
-            if kind == "bench":
-                bench = payload
-            elif kind == "ready":
-                workers[wid].ready = True
-                assign(workers[wid])
-            elif kind == "episode":
-                seen[gid].add(payload["episode"])
-                on_result(payload)
-            elif kind == "group_done":
-                done_groups.add(gid)
-                assign(workers[wid])
+                pass
             for wid_, w in list(workers.items()):
-                if w.proc.is_alive() or w.proc.exitcode == 0 or w.group is None and w.ready:
+                if w.proc.is_alive() or w.proc.exitcode == 0:
                     continue
-                # A crashed worker: mark its unfinished episodes, replace it.
+                # A crashed worker: take in what it sent before dying, mark the rest of its
+                # group as crashed, replace it.
+                while True:
+                    try:
+                        handle(results.get(timeout=0.2))
+                    except queue.Empty:
+                        break
                 crashes += 1
                 if crashes > 3 * max(1, len(groups)):
                     raise DpkitError("evaluation workers keep crashing; giving up")
                 if w.group is not None and w.group not in done_groups:
                     for idx, seed in episodes_of[w.group]:
                         if idx not in seen[w.group]:
-                            on_result({"episode": idx, "seed": seed, "success": False, "crashed": True,
-                                       "steps": 0, "sim_time": 0.0, "wall_time": 0.0, "final_dist": float("nan"),
-                                       "cube_path": 0.0, "ee_path": 0.0, "calls": 0, "latencies_ms": [],
-                                       "nfe": 0, "batch": []})
+                            on_result(crashed_result(idx, seed))
                     done_groups.add(w.group)
                 del workers[wid_]
                 workers[next_id] = _Worker(ctx, next_id, args, results)

@@ -102,10 +102,17 @@ def preset(name: str) -> dict:
         return {"preset": "tiny",
                 "encoder": {"widths": [16, 32, 64, 128], "keypoints": 16, "feature_dim": 32,
                             "crop": 84, "stem_pool": True},
-                "unet": {"down_dims": [64, 128, 256], "kernel_size": 5, "n_groups": 8, "step_embed_dim": 64}}
+                "unet": {"down_dims": [32, 64, 128], "kernel_size": 5, "n_groups": 8, "step_embed_dim": 64}}
     if name == "chi2023":
         return {"preset": "chi2023",
                 "encoder": {"widths": [64, 128, 256, 512], "keypoints": 32, "feature_dim": 64, "crop": 84},
                 "unet": {"down_dims": [256, 512, 1024], "kernel_size": 5, "n_groups": 8,
                          "step_embed_dim": 128}}
     raise DpkitError(f"unknown preset '{name}' (known: tiny, chi2023)")
+
+
+def train_preset(name: str) -> dict:
+    """Training-loop values of a preset. ``tiny`` trains for minutes, not days: at
+    lr 5e-4 its open-loop action error after 3000 steps was 0.107 of the data's
+    spread, at Chi et al.'s 1e-4 0.262 (docs/policy.md)."""
+    return {"lr": 5e-4} if name == "tiny" else {}

@@ -72,6 +72,17 @@ def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
     raise DpkitError(f"'{name}' is not a scripted expert")
 
 
+def record_step(env, obs: dict, target: np.ndarray, steps: dict[str, list]):
+    """Command EE target ``target``, log the step (observation, action in the env's
+    mode, the absolute target) into ``steps``; returns what ``env.step`` returns."""
+    action = env.ee_target_to_action(target)
+    for key, value in obs.items():
+        steps.setdefault(key, []).append(value)
+    steps.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
+    steps.setdefault("ee_target", []).append(np.asarray(target, dtype=np.float32))
+    return env.step(action)
+
+
 def run_expert_episode(env, expert_name: str, seed: int) -> tuple[dict[str, np.ndarray], dict]:
     """One episode of a scripted expert; returns the step arrays and episode facts."""
     rng = np.random.default_rng(seed)
@@ -80,13 +91,7 @@ def run_expert_episode(env, expert_name: str, seed: int) -> tuple[dict[str, np.n
     expert.reset(obs)
     steps: dict[str, list] = {}
     for _ in range(env.cfg.max_steps):
-        target = expert.act(obs)
-        action = env.ee_target_to_action(target)
-        for key, value in obs.items():
-            steps.setdefault(key, []).append(value)
-        steps.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
-        steps.setdefault("ee_target", []).append(np.asarray(target, dtype=np.float32))
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, _, terminated, truncated, info = record_step(env, obs, expert.act(obs), steps)
         if terminated or truncated:
             break
     arrays = {k: np.stack(v) for k, v in steps.items()}

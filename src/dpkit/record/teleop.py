@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dpkit.config import DpkitError
+from dpkit.record.recorder import STRATEGIES, _open_or_create, episode_seed, record_step
 
 
 @dataclass
@@ -116,7 +117,6 @@ class TeleopSession:
     """Turns input events into recorded episodes."""
 
     def __init__(self, env, source, store, seeds, keep_failed: bool = False, realtime: bool = False):
-        from dpkit.record.recorder import STRATEGIES
         self.env = env
         self.source = source
         self.store = store
@@ -156,12 +156,7 @@ class TeleopSession:
                     break
                 if event.target is not None:
                     target = np.asarray(event.target, dtype=np.float64)
-                action = env.ee_target_to_action(target)
-                for key, value in obs.items():
-                    steps.setdefault(key, []).append(value)
-                steps.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
-                steps.setdefault("ee_target", []).append(np.asarray(target, dtype=np.float32))
-                obs, _, terminated, truncated, info = env.step(action)
+                obs, _, terminated, truncated, info = record_step(env, obs, target, steps)
                 if terminated or truncated:
                     self._finish(steps, seed, bool(info["is_success"]))
                     break
@@ -180,7 +175,6 @@ def record_teleop(cfg) -> dict:
 
     from dpkit.config import save_config
     from dpkit.envs.push_cube import PushCubeEnv
-    from dpkit.record.recorder import _open_or_create, episode_seed
 
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise DpkitError("teleop needs a screen (no DISPLAY); scripted experts run without one")

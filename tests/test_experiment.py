@@ -1,0 +1,79 @@
+"""The experiment runner: one recipe, record -> train -> distill -> eval -> report, resumable."""
+
+import json
+
+import pytest
+
+from conftest import run_cli
+from dpkit.config import DpkitError
+from dpkit.experiment import ExperimentConfig, Runner, substitute
+
+RECIPE = """
+name: mini
+sizes:
+  tiny: {demos: 2, steps: 3, episodes: 2}
+steps:
+  - record: {name: demos, expert: smooth, episodes: "${demos}", workers: 1}
+  - train:
+      name: teacher
+      data: demos
+      policy: {unet: {down_dims: [16, 32], step_embed_dim: 16}}
+      train: {steps: "${steps}", warmup_steps: 1}
+  - distill: {name: pd, teacher: teacher, method: progressive, start_steps: 2, steps_per_stage: 1}
+  - eval: {name: ev, checkpoints: ["teacher@2", pd], episodes: "${episodes}", group: 2, workers: 1}
+  - report: {name: report, results: [ev]}
+"""
+
+
+def test_substitution_reads_values_as_yaml_and_never_runs_them():
+    assert substitute({"a": "${n}", "b": "x-${n}"}, {"n": 3}) == {"a": 3, "b": "x-3"}
+    assert substitute("${v}", {"v": "[1, 2]"}) == [1, 2]
+    with pytest.raises(DpkitError, match="does not define"):
+        substitute("${missing}", {})
+
+
+def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
+    recipe = tmp_path / "mini.yaml"
+    recipe.write_text(RECIPE)
+    out = tmp_path / "run"
+    code, text, err = run_cli(["experiment", str(recipe), "--size", "tiny", "--out", str(out),
+                               "--progress", "false"], capsys)
+    assert code == 0, err
+    summary = json.loads((out / "ev" / "summary.json").read_text())
+    assert [p["name"] for p in summary["policies"]] == ["teacher-k2", "pd"]
+    assert (out / "report" / "report.html").is_file()
+    log = json.loads((out / "experiment_log.json").read_text())
+    assert [s["kind"] for s in log["steps"]] == ["record", "train", "distill", "eval", "report"]
+    # A second run finds every output and skips the work.
+    log2 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False)).run()
+    assert [s["skipped"] for s in log2["steps"][:3]] == [True, True, True]
+    code, _, err = run_cli(["experiment", str(recipe), "--size", "huge", "--out", str(out)], capsys)
+    assert code == 2 and "no size 'huge'" in err
+
+
+def test_repository_recipes_parse_at_both_sizes():
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "experiments"
+    recipes = sorted(root.glob("table-*.yaml"))
+    assert len(recipes) >= 4
+    for path in recipes:
+        for size in ("small", "full"):
+            r = Runner(ExperimentConfig(recipe=str(path), size=size))
+            kinds = [next(iter(s)) for s in r.steps]
+            assert kinds[0] == "record" and "eval" in kinds and kinds[-1] == "report", path
+            assert "${" not in json.dumps(r.steps), (path, size)
+
+
+
+
+
+def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
+    out = tmp_path / "qs"
+    code, text, err = run_cli(["quickstart", "--out", str(out), "--demos", "2", "--train_steps", "3",
+                               "--distill_steps_per_stage", "1", "--episodes", "2", "--workers", "1",
+                               "--progress", "false"], capsys)
+    assert code == 0, err
+    assert "report:" in text and (out / "report" / "report.html").is_file()
+    assert (out / "student" / "policy" / "policy.json").is_file()
+    summary = json.loads((out / "eval-student" / "summary.json").read_text())
+    assert summary["policies"][0]["steps"] == 1
