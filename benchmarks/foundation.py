@@ -55,13 +55,20 @@ def recording_time(obs: tuple[str, ...], n: int, tmp: Path) -> dict:
 
 
 def ik_tracking_error() -> dict:
-    """Steady-state EE error after 1.5 s at each of a grid of targets over the workspace."""
+    """Steady-state EE error 3 s after each of a grid of targets over the workspace.
+
+    Position control moves the arm at the Panda's joint-velocity limits (a move
+    across the whole table takes longer than 1.5 s), so each target of the
+    serpentine visiting order is held for 3 s; the cube sits in a corner the
+    path never sweeps.
+    """
     env = PushCubeEnv(PushCubeConfig(action_mode="ee_abs"))
     errors = []
-    env.reset(seed=0, options={"cube_xy": (0.34, 0.0)})
-    targets = [(x, y) for x in (0.22, 0.30, 0.45, 0.60, 0.70) for y in (-0.4, -0.2, 0.2, 0.4)]
+    env.reset(seed=0, options={"cube_xy": (0.40, 0.35)})
+    targets = [(x, y) for i, x in enumerate((0.22, 0.30, 0.45, 0.60, 0.70))
+               for y in ((-0.4, -0.2, 0.0, 0.2) if i % 2 == 0 else (0.2, 0.0, -0.2, -0.4))]
     for target in targets:
-        for _ in range(30):
+        for _ in range(60):
             env.step(env.ee_target_to_action(np.array(target)))
         ee = env.robot.ee_pos()
         errors.append(float(np.linalg.norm(ee - np.array([*target, env.cfg.ee_height]))) * 1000)

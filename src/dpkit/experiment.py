@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from dpkit.config import DpkitError, from_dict, load_recipe, merge, save_config
+from dpkit.config import DpkitError, coerce, from_dict, load_recipe, merge, save_config
 
 KINDS = ("record", "train", "distill", "eval", "report", "score")
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -46,6 +46,7 @@ class ExperimentConfig:
     out: str = ""
     progress: bool = True
     only: str = ""            # run just the step of this name (and nothing after)
+    dry_run: bool = False     # build and check every step's config, run nothing
 
     def validate(self) -> None:
         if not self.recipe:
@@ -101,6 +102,8 @@ class Runner:
         return body
 
     def run(self) -> dict:
+        if self.cfg.dry_run:
+            return self.check()
         self.out.mkdir(parents=True, exist_ok=True)
         save_config(self.cfg, self.out / "experiment_config.yaml")
         (self.out / "recipe.yaml").write_text(yaml.safe_dump({"size": self.cfg.size, "vars": self.vars,
@@ -118,6 +121,49 @@ class Runner:
             (self.out / "experiment_log.json").write_text(json.dumps(log, indent=1))
             if self.cfg.only and name == self.cfg.only:
                 break
+        return log
+
+    def check(self) -> dict:
+        """Build every step's config as the run would (one-line error on the first bad one);
+        nothing is written."""
+        from dpkit.distill.config import DistillConfig
+        from dpkit.eval.evaluate import EvalConfig
+        from dpkit.policy.config import preset, train_preset
+        from dpkit.policy.train import TrainConfig
+        from dpkit.record.recorder import RecordConfig
+        from dpkit.report.report import ReportConfig
+        log = {"experiment": self.name, "size": self.cfg.size, "dry_run": True, "steps": []}
+        for item in self.steps:
+            if len(item) != 1 or next(iter(item)) not in KINDS:
+                raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
+            kind, body = next(iter(item.items()))
+            name = body.get("name", kind)
+            body = self.step_config(body)
+            out = self.out / (f"{name}.zarr" if kind == "record" else name)
+            body.pop("progress", None)
+            if kind == "record":
+                cfg = from_dict(RecordConfig, {**body, "out": str(out)})
+            elif kind == "score":
+                from dpkit.cli.score import Config as ScoreConfig
+                cfg = from_dict(ScoreConfig, {**body, "data": [self.ref(d) for d in body.get("data", [])],
+                                              "out": str(out)})
+            elif kind == "train":
+                p = body.get("preset", "tiny")
+                cfg = from_dict(TrainConfig, merge({"policy": preset(p), "train": train_preset(p)},
+                                                   {**body, "data": self.ref(body["data"]), "out": str(out)}))
+            elif kind == "distill":
+                extra = {"data": self.ref(body["data"])} if "data" in body else {}
+                cfg = from_dict(DistillConfig, {**body, "teacher": self.ref(body["teacher"]), "out": str(out), **extra})
+            elif kind == "eval":
+                cfg = from_dict(EvalConfig, {**body, "checkpoints": [self.ref(c) for c in body["checkpoints"]],
+                                             "out": str(out)})
+            else:
+                cfg = from_dict(ReportConfig, {**body, "results": [self.ref(r) for r in body["results"]],
+                                               "out": str(out)})
+            self.outputs[name] = out
+            log["steps"].append({"kind": kind, "name": name, "seconds": 0.0, "skipped": True, "output": str(out),
+                                 "config": cfg})
+            print(f"{kind:<8} {name:<16} ok  -> {out}")
         return log
 
     def _run_step(self, kind: str, name: str, body: dict) -> bool:
@@ -146,15 +192,15 @@ class Runner:
             out = self.out / name
             self.outputs[name] = out
             steps = int(body.get("train", {}).get("steps", 0) or 0)
-            if (out / "policy" / "policy.json").exists():
-                meta = json.loads((out / "policy" / "policy.json").read_text())
-                if meta.get("step", 0) >= steps:
-                    return True
+            seeds = coerce(tuple[int, ...], body.get("seeds", ()), "seeds")
+            runs = [out / f"seed-{s}" for s in seeds] or [out]          # --seeds: OUT/seed-<s>/
+            if all(_trained(run, steps) for run in runs):
+                return True
             name_ = body.get("preset", "tiny")
             body = merge({"policy": preset(name_), "train": train_preset(name_)}, body)
             body["data"] = self.ref(body["data"])
             body["out"] = str(out)
-            if (out / "train_state" / "state.json").exists():
+            if any((run / "train_state" / "state.json").exists() for run in runs):
                 body["resume"] = str(out)
             train(from_dict(TrainConfig, body))
         elif kind == "distill":
@@ -183,6 +229,11 @@ class Runner:
             r = write_report(from_dict(ReportConfig, body))
             print(f"report: {r['html']}")
         return False
+
+
+def _trained(run: Path, steps: int) -> bool:
+    meta_path = run / "policy" / "policy.json"
+    return meta_path.exists() and json.loads(meta_path.read_text()).get("step", 0) >= steps
 
 
 def run_experiment(cfg: ExperimentConfig) -> dict:

@@ -1,4 +1,6 @@
-"""dpkit eval CKPT [CKPT...] --episodes N --steps K[,K...] --env push|time-critical --workers W --seed S --out DIR"""
+"""dpkit eval CKPT [CKPT...] --episodes N --steps K[,K...] --env push|time-critical --workers W --seed S --out DIR
+
+Any gymnasium env: --env-id ID [--env-module M] and the gym.* mapping (docs/generic-envs.md)."""
 
 from __future__ import annotations
 
@@ -6,9 +8,10 @@ from dpkit.eval.evaluate import EvalConfig, evaluate
 
 Config = EvalConfig
 POSITIONAL = "checkpoints"
-ALIASES = {"env": "variant"}
+ALIASES = {"env": "variant", "env_id": "gym.env_id", "env_module": "gym.env_module"}
 USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--env push|time-critical] " \
-        "[--workers W] [--group G] [--seed S]"
+        "[--workers W] [--group G] [--seed S] [--vary SET|KEY=VALUE[,...]] " \
+        "[--env-id GYM_ID [--env-module M] [--gym.obs.KEY SOURCE ...]]"
 
 
 def run(cfg: EvalConfig) -> int:
@@ -19,5 +22,10 @@ def run(cfg: EvalConfig) -> int:
         lat = p["latency_ms"]
         print(f"{p['name']:<28} {100 * p['success_rate']:7.1f}% [{100 * lo:5.1f},{100 * hi:5.1f}] "
               f"{lat['mean']:11.1f} {lat['p95']:7.1f} {p['trajectory_steps']:6.0f}")
+    for g in summary.get("seed_groups", []):
+        lo, hi = g["seed_ci95"]
+        print(f"{g['name']:<28} {100 * g['success_mean']:7.1f}% ± {100 * g['success_std']:.1f} over "
+              f"{g['n']} seeds (range {100 * g['success_min']:.1f}-{100 * g['success_max']:.1f}, "
+              f"95% CI of the mean {100 * lo:.1f}-{100 * hi:.1f})")
     print(f"results in {cfg.out}/summary.json")
     return 0

@@ -6,11 +6,14 @@ from dpkit.experiment import ExperimentConfig, run_experiment
 
 Config = ExperimentConfig
 POSITIONAL = "recipe"
-USAGE = "experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP]"
+USAGE = "experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP] [--dry-run]"
 
 
 def run(cfg: ExperimentConfig) -> int:
     log = run_experiment(cfg)
+    if log.get("dry_run"):
+        print(f"\nexperiment {log['experiment']} [{log['size']}]: {len(log['steps'])} steps checked, nothing run")
+        return 0
     total = sum(s["seconds"] for s in log["steps"])
     print(f"\nexperiment {log['experiment']} [{log['size']}] done in {total / 60:.1f} min")
     for s in log["steps"]:

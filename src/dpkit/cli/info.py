@@ -38,7 +38,8 @@ def describe(store: EpisodeStore) -> dict:
                               "min": int(lengths.min()) if len(lengths) else 0,
                               "max": int(lengths.max()) if len(lengths) else 0},
            "keys": arrays, "meta": store.meta_keys, "action_mode": attrs.get("action_mode"),
-           "attempts": attrs.get("attempts"), "recordings": attrs.get("recordings", [])}
+           "attempts": attrs.get("attempts"), "recordings": attrs.get("recordings", []),
+           "vary": list((attrs.get("env_config") or {}).get("vary") or [])}
     if "strategy" in store.meta_keys and store.n_episodes:
         names = attrs.get("strategy_names", [])
         codes = store.meta("strategy").astype(int)
@@ -59,6 +60,8 @@ def run(cfg: Config) -> int:
           f"actions '{info['action_mode']}'")
     for key, spec in info["keys"].items():
         print(f"  data/{key:<12} {tuple(spec['shape'])} {spec['dtype']}")
+    if info["vary"]:
+        print("  variations per episode: " + ",".join(info["vary"]))
     if "strategies" in info:
         print("  strategies: " + ", ".join(f"{k} {v}" for k, v in info["strategies"].items()))
     for rec in info["recordings"]:

@@ -15,6 +15,7 @@ from dpkit.config import DpkitError, help_text, parse_args
 
 COMMANDS = {
     "record": "run demonstrations (scripted expert or teleop) into a zarr store",
+    "record-gym": "record a scripted expert in any gymnasium env into a zarr store",
     "info": "episodes, steps, keys and recording settings of a store",
     "score": "data-quality scores of stores (JSON + 4-panel figure)",
     "filter": "write a new store without the worst episodes",
@@ -40,7 +41,7 @@ def _print_help() -> None:
 
 
 def _module(name: str):
-    modname = "import_" if name == "import" else name
+    modname = "import_" if name == "import" else name.replace("-", "_")
     return importlib.import_module(f"dpkit.cli.{modname}")
 
 

@@ -8,7 +8,8 @@ from dpkit.record.recorder import TIME_CRITICAL_BASE, RecordConfig, record
 
 Config = RecordConfig
 USAGE = "--out DATA.zarr [--expert smooth|grid|fast|teleop-sliders|teleop-mouse] [--episodes N] " \
-        "[--obs state,rgb,seg,wrist] [--seed S] [--variant push|time-critical] [--workers W]"
+        "[--obs state,rgb,seg,wrist] [--seed S] [--variant push|time-critical] [--workers W] " \
+        "[--vary SET|KEY=VALUE[,...]]"
 
 
 def base(argv: list[str]) -> dict | None:
@@ -30,5 +31,7 @@ def run(cfg: RecordConfig) -> int:
           f"in {summary['seconds']:.1f} s")
     strat = ", ".join(f"{k} {v}" for k, v in summary["strategies"].items() if v)
     print(f"push strategies: {strat}")
+    if cfg.env.vary:
+        print(f"variations per episode: {','.join(cfg.env.vary)}")
     print(f"store {summary['store']}: {summary['episodes_in_store']} episodes, {summary['steps_in_store']} steps")
     return 0

@@ -1,4 +1,4 @@
-"""dpkit train --data DATA --preset tiny|chi2023 --obs state|rgb|seg[,...] --seed S --out DIR [--resume DIR]"""
+"""dpkit train --data DATA --preset tiny|chi2023 --obs state|rgb|seg[,...] --seed S|--seeds 0,1,2 --out DIR [--resume DIR]"""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from dpkit.policy.train import TrainConfig, train
 
 Config = TrainConfig
 USAGE = "--data DATA.zarr --out DIR [--preset tiny|chi2023] [--obs state|rgb|seg[,wrist]] [--seed S] " \
-        "[--train.steps N] [--resume DIR]"
+        "[--seeds 0,1,2] [--train.steps N] [--resume DIR]"
 
 
 def _flag(argv: list[str], name: str) -> str | None:
@@ -36,6 +36,13 @@ def base(argv: list[str]) -> dict:
 
 def run(cfg: TrainConfig) -> int:
     result = train(cfg)
+    if "runs" in result:                  # --seeds: one run per seed
+        for r in result["runs"]:
+            print(f"seed {r['seed']}: {r['steps']} steps in {r['train_seconds']:.0f} s, loss {r['train_loss']:.4f}, "
+                  f"val loss {r['val_loss']:.4f}; policy in {Path(r['out']) / 'policy'}")
+        print(f"trained {len(result['runs'])} seeds; loss {result['train_loss_mean']:.4f} "
+              f"± {result['train_loss_std']:.4f}; evaluate them all with: dpkit eval {result['out']} ...")
+        return 0
     print(f"trained {result['steps']} steps in {result['train_seconds']:.0f} s "
           f"({result['samples_per_second']:.0f} samples/s); loss {result['train_loss']:.4f}, "
           f"val loss {result['val_loss']:.4f}; policy in {Path(result['out']) / 'policy'}")

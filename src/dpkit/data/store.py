@@ -281,6 +281,17 @@ class EpisodeStore:
             journal.unlink()
 
 
+def read_attrs(path: str | Path) -> dict:
+    """A store's attributes without opening (validating) its arrays; {} where there is no
+    readable store (opening it later gives the proper error)."""
+    try:
+        doc = json.loads((Path(path) / "zarr.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    attrs = doc.get("attributes") if isinstance(doc, dict) else None
+    return dict(attrs) if isinstance(attrs, dict) else {}
+
+
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dpkit.config import DpkitError
+from dpkit.envs.vary import parse as parse_vary
 
 OBS_MODES = ("state", "rgb", "seg", "wrist")
 ACTION_MODES = ("ee_abs", "ee_rel", "joints")
@@ -54,6 +55,17 @@ class PushCubeConfig:
     camera_eye: tuple[float, float, float] = (1.05, 0.0, 0.75)
     camera_target: tuple[float, float, float] = (0.45, 0.0, 0.0)
     camera_fov: float = 55.0
+    # Lighting of the TinyRenderer: None keeps pybullet's built-in light; the intensity
+    # scales its ambient, diffuse and specular coefficients (0.6, 0.35, 0.05).
+    light_direction: tuple[float, float, float] | None = None
+    light_intensity: float = 1.0
+    # A visual-only distractor (a cylinder: no collision, so physics is unchanged).
+    distractor: bool = False
+    distractor_xy: tuple[float, float] = (0.55, 0.30)
+    distractor_size: float = 0.04
+    distractor_color: tuple[float, float, float] = (0.15, 0.35, 0.9)
+    # Per-episode variations drawn from the episode seed (dpkit.envs.vary, docs/generalisation.md).
+    vary: tuple[str, ...] = ()
 
     def validate(self) -> None:
         for mode in self.obs:
@@ -71,6 +83,12 @@ class PushCubeConfig:
             raise DpkitError("max_steps must be at least 1")
         if self.image_size < 16:
             raise DpkitError("image_size must be at least 16")
+        if not (self.cube_size > 0 and self.cube_mass > 0 and self.light_intensity > 0
+                and self.distractor_size > 0):
+            raise DpkitError("cube_size, cube_mass, light_intensity and distractor_size must be positive")
+        if self.light_direction is not None and not any(self.light_direction):
+            raise DpkitError("light_direction must not be zero")
+        parse_vary(self.vary)
         for name in ("start_x", "start_y", "workspace_x", "workspace_y"):
             lo, hi = getattr(self, name)
             if lo > hi:

@@ -13,6 +13,11 @@ Two things go beyond the plain Gymnasium contract, both for closed-loop control:
 * ``advance(seconds)``: the world goes on for ``seconds`` while the robot holds its
   last command. The time-critical runner charges each policy call's latency this
   way, so a slow policy loses simulated time (SPEC §2).
+
+With ``cfg.vary`` set, every reset draws the episode's variation (cube size, colours,
+light, camera, distractor; :mod:`dpkit.envs.vary`) from its seed: ``env.cfg`` is then
+the episode's config, ``env.base_cfg`` the one the env was made with, and
+``env.variation`` the drawn values.
 """
 
 from __future__ import annotations
@@ -45,7 +50,8 @@ class PushCubeEnv(gym.Env):
             from dataclasses import replace
             cfg = replace(cfg, **overrides)
         cfg.validate()
-        self.cfg = cfg
+        self.cfg = self.base_cfg = cfg
+        self.variation: dict = {}
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=cfg.control_hz)
         self.c = connect(p.GUI if gui else None)
@@ -123,6 +129,7 @@ class PushCubeEnv(gym.Env):
     # ------------------------------------------------------------------ api
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        self._draw_variation(seed)
         cfg = self.cfg
         c = self.c
         self._build_world()
@@ -143,6 +150,18 @@ class PushCubeEnv(gym.Env):
         self.speed_scale = 1.0
         self.render_frames = True
         return self._observe(), self._info()
+
+    def _draw_variation(self, seed: int | None) -> None:
+        base = self.base_cfg
+        if not base.vary:
+            return
+        from dataclasses import replace
+
+        from dpkit.envs.vary import draw
+        if seed is None:        # unseeded reset: a variation seed from the env's own stream
+            seed = int(self.np_random.integers(2 ** 32))
+        self.variation = draw(base.vary, seed, base)
+        self.cfg = replace(base, **self.variation)
 
     def step(self, action):
         cfg = self.cfg

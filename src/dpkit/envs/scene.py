@@ -30,7 +30,26 @@ def build_scene(c, cfg: PushCubeConfig) -> dict[str, int]:
     mark = c.createVisualShape(p.GEOM_CYLINDER, radius=cfg.success_radius, length=0.001,
                                rgbaColor=_rgba(cfg.target_color))
     target = c.createMultiBody(0, -1, mark, [cfg.target[0], cfg.target[1], 0.0006])
-    return {"table": plane, "cube": cube, "target": target}
+    bodies = {"table": plane, "cube": cube, "target": target}
+    if cfg.distractor:          # visual only, like the marker: it can mislead a camera, never block a push
+        size = cfg.distractor_size
+        shape = c.createVisualShape(p.GEOM_CYLINDER, radius=size / 2, length=size,
+                                    rgbaColor=_rgba(cfg.distractor_color))
+        x, y = cfg.distractor_xy
+        bodies["distractor"] = c.createMultiBody(0, -1, shape, [x, y, size / 2])
+    return bodies
+
+
+def light_args(cfg: PushCubeConfig) -> dict:
+    """getCameraImage's light arguments; none for the default light, so the default
+    task renders exactly as it did before lights were configurable."""
+    args = {}
+    if cfg.light_direction is not None:
+        args["lightDirection"] = [float(v) for v in cfg.light_direction]
+    if cfg.light_intensity != 1.0:
+        i = float(cfg.light_intensity)
+        args.update(lightAmbientCoeff=0.6 * i, lightDiffuseCoeff=0.35 * i, lightSpecularCoeff=0.05 * i)
+    return args
 
 
 class Cameras:
@@ -45,9 +64,11 @@ class Cameras:
         # Segmentation colours keep each object's primary colour (SPEC §2).
         lut = {-1: BACKGROUND_SEG_COLOR, robot_uid: ROBOT_SEG_COLOR}
         for name, color in (("table", cfg.table_color), ("cube", cfg.cube_color),
-                            ("target", cfg.target_color)):
-            lut[bodies[name]] = tuple(int(round(255 * v)) for v in color)
+                            ("target", cfg.target_color), ("distractor", cfg.distractor_color)):
+            if name in bodies:
+                lut[bodies[name]] = tuple(int(round(255 * v)) for v in color)
         size = max(lut) + 2
+        self._light = light_args(cfg)
         self._seg_lut = np.zeros((size, 3), dtype=np.uint8)
         for uid, color in lut.items():
             self._seg_lut[uid + 1] = color
@@ -55,7 +76,7 @@ class Cameras:
     def _shoot(self, size: int, view, proj, want_seg: bool):
         flags = 0 if want_seg else p.ER_NO_SEGMENTATION_MASK
         _, _, rgba, _, seg = self.c.getCameraImage(size, size, view, proj, renderer=p.ER_TINY_RENDERER,
-                                                   flags=flags)
+                                                   flags=flags, **self._light)
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(size, size, 4)[..., :3]
         segimg = None
         if want_seg:

@@ -27,6 +27,9 @@ from typing import Any
 
 from dpkit.config import DpkitError, from_dict, load_recipe, save_config, to_dict
 from dpkit.envs.config import PushCubeConfig
+from dpkit.envs.vary import parse as parse_vary
+from dpkit.envs.generic import GymConfig
+from dpkit.eval.seeds import expand as seed_runs_of, seed_groups, stem as policy_stem
 from dpkit.eval.stats import latency_summary, wilson_interval
 from dpkit.policy.checkpoint import read_meta, resolve, size_mb
 from dpkit.record.recorder import episode_seed
@@ -46,9 +49,11 @@ class EvalConfig:
     workers: int = 1
     group: int = 8
     variant: str = "checkpoint"     # the checkpoint's env, or push | time-critical
+    vary: list[str] = field(default_factory=list)   # per-episode variations (docs/generalisation.md)
     latency: str = ""               # override: none | measured | fixed
     fixed_latency_s: float = 0.0
     env_overrides: dict[str, Any] = field(default_factory=dict)
+    gym: GymConfig = field(default_factory=GymConfig)   # any gymnasium env (--env-id), docs/generic-envs.md
     names: list[str] = field(default_factory=list)
     trajectories: bool = True
     progress: bool = True
@@ -69,6 +74,8 @@ class EvalConfig:
             raise DpkitError(f"unknown latency mode '{self.latency}'")
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
+        self.vary = list(self.vary)
+        parse_vary(self.vary)           # a bad spec fails here, in one line
 
 
 @dataclass
@@ -81,7 +88,10 @@ class Entry:
     meta: dict
 
 
-def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig:
+def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig | GymConfig:
+    from dpkit.eval.gym_rollout import gym_config_for, wants_gym
+    if wants_gym(cfg.gym, meta):
+        return gym_config_for(cfg.gym, meta)
     base = dict(meta.get("env_config") or {})
     if cfg.variant == "push":
         base.update(time_limit_s=None, latency="none")
@@ -91,6 +101,7 @@ def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig:
         base["latency"] = cfg.latency
     if cfg.fixed_latency_s:
         base["fixed_latency_s"] = cfg.fixed_latency_s
+    base["vary"] = list(cfg.vary)       # the evaluation's own, never the training data's
     base.update(cfg.env_overrides)
     images = [k for k in ("rgb", "seg", "wrist") if k in meta["policy_config"]["obs"]]
     base["obs"] = ["state"] + images
@@ -105,7 +116,7 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
     steps_list = cfg.steps or [None]
     k = 0
     from dpkit.policy.diffusion_policy import load_policy
-    for ckpt in cfg.checkpoints:
+    for ckpt in seed_runs_of(cfg.checkpoints):      # a multi-seed training dir: each seed
         own_steps = None
         head, at, tail = ckpt.rpartition("@")       # CKPT@K: this checkpoint at K steps
         if at and tail.isdigit() and not Path(ckpt).exists():
@@ -113,7 +124,7 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
         meta = read_meta(ckpt)
         p = resolve(ckpt)
         load_policy(p)          # fail here, in one line, not later inside a worker
-        stem = p.parent.name if p.name == "policy" else p.name
+        stem = policy_stem(p)
         for steps in own_steps or steps_list:
             if k < len(cfg.names):
                 name = cfg.names[k]
@@ -143,11 +154,9 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
     try:
         import torch
         torch.set_num_threads(max(1, threads))
-        from dpkit.envs.push_cube import PushCubeEnv
-        from dpkit.eval.rollout import run_group
+        from dpkit.eval.gym_rollout import make_envs
         policy = _load(ckpt, action_steps)
-        env_cfg = from_dict(PushCubeConfig, env_dict)
-        envs = [PushCubeEnv(env_cfg) for _ in range(group_size)]
+        envs, run_group = make_envs(env_dict, group_size)
         if bench:
             results.put(("bench", wid, None, _batch1_latency(policy, envs[0], steps)))
     except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
@@ -220,10 +229,9 @@ def _run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, l
     if workers_n == 0:                        # in-process (debugging, profiling)
         import torch
         torch.set_num_threads(threads)
-        from dpkit.envs.push_cube import PushCubeEnv
-        from dpkit.eval.rollout import run_group
+        from dpkit.eval.gym_rollout import make_envs
         policy = _load(entry.checkpoint, cfg.action_steps)
-        envs = [PushCubeEnv(env_cfg) for _ in range(cfg.group)]
+        envs, run_group = make_envs(to_dict(env_cfg), cfg.group)
         bench = _batch1_latency(policy, envs[0], entry.steps)
         for gid, episodes in groups:
             for res in run_group(policy, envs, episodes, steps=entry.steps, keep_trajectory=cfg.trajectories):
@@ -371,7 +379,8 @@ def evaluate(cfg: EvalConfig) -> dict:
     saved = out / "eval_config.yaml"
     if saved.exists():
         old = load_recipe(saved)
-        for key in ("episodes", "seed", "group"):
+        old.setdefault("vary", [])
+        for key in ("episodes", "seed", "group", "vary"):
             if old.get(key) != getattr(cfg, key):
                 raise DpkitError(f"{out} holds an evaluation with {key}={old.get(key)} (now {getattr(cfg, key)}); "
                                  f"use another --out")
@@ -422,10 +431,12 @@ def evaluate(cfg: EvalConfig) -> dict:
         ordered = [records[i] for i in sorted(records)]
         summary = summarize(entry, ordered, bench, elapsed, env_cfg)
         summary["workers"], summary["group"] = cfg.workers, cfg.group
+        summary["vary"] = list(cfg.vary)
+        summary["train_vary"] = list((entry.meta.get("env_config") or {}).get("vary") or [])
         summaries.append(summary)
         (pdir / "summary.json").write_text(json.dumps(summary, indent=1))
         _write_summary(summary_path, cfg, summaries)
-    if cfg.plots:
+    if cfg.plots and isinstance(env_cfg, PushCubeConfig):     # cube trajectories: the push-cube task only
         from dpkit.eval.plots import plot_evaluation
         plot_evaluation(out, [s["name"] for s in summaries], env_cfg)
     return json.loads(summary_path.read_text())
@@ -433,7 +444,7 @@ def evaluate(cfg: EvalConfig) -> dict:
 
 def _write_summary(path: Path, cfg: EvalConfig, summaries: list[dict]) -> None:
     doc = {"format": "dpkit-eval", "episodes": cfg.episodes, "seed": cfg.seed, "group": cfg.group,
-           "policies": summaries}
+           "policies": summaries, "seed_groups": seed_groups(summaries)}
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(doc, indent=1))
     os.replace(tmp, path)

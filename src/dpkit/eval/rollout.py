@@ -89,6 +89,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
             extra = [{k: c[k] for k in ("steps", "criticality", "speed") if k in c} for c in tr["calls"]]
             if any(extra):
                 result["call_log"] = extra
+            if getattr(env, "variation", None):          # this episode's drawn variation
+                result["variation"] = env.variation
             if keep_trajectory:
                 result["trajectory"] = np.round(cube, 4).tolist()
             yield result

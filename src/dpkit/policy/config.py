@@ -50,7 +50,11 @@ class DiffusionConfig:
 class PolicyConfig:
     """A diffusion policy. ``obs`` names the observation groups: ``state`` adds the
     cube pose to the low-dimensional input; image groups add one camera each. The EE
-    position is always an input."""
+    position is always an input.
+
+    Any other store (docs/store-schema.md) names its inputs directly: ``lowdim_inputs``
+    and ``image_inputs`` are store keys, filled by :func:`resolve_inputs` from the
+    store's declared ``observation_keys``; when either is set, ``obs`` is not used."""
 
     preset: str = "tiny"
     obs: tuple[str, ...] = ("state",)
@@ -59,15 +63,22 @@ class PolicyConfig:
     n_action_steps: int = 8
     action_key: str = "action"
     cube_yaw_features: bool = True   # cube yaw as (sin 4 yaw, cos 4 yaw): continuous at 45 degrees
+    lowdim_inputs: tuple[str, ...] = ()   # store keys of the low-dim input (any store); () = push-cube obs
+    image_inputs: tuple[str, ...] = ()    # store keys of image inputs (any store)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     unet: UNetConfig = field(default_factory=UNetConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
 
     def validate(self) -> None:
-        for o in self.obs:
-            if o not in ("state",) + IMAGE_OBS:
-                raise DpkitError(f"unknown observation group '{o}' (known: state, {', '.join(IMAGE_OBS)})")
-        if not self.obs:
+        if self.generic:
+            if not self.lowdim_inputs:
+                raise DpkitError("the policy needs at least one low-dimensional input (policy.lowdim_inputs)")
+        else:
+            for o in self.obs:
+                if o not in ("state",) + IMAGE_OBS:
+                    raise DpkitError(f"unknown observation group '{o}' (known: state, {', '.join(IMAGE_OBS)}; "
+                                     f"other stores declare their keys, docs/store-schema.md)")
+        if not self.obs and not self.generic:
             raise DpkitError("the policy needs at least one observation group")
         if self.diffusion.prediction_type not in PREDICTION_TYPES:
             raise DpkitError(f"unknown prediction type '{self.diffusion.prediction_type}' "
@@ -80,16 +91,52 @@ class PolicyConfig:
             raise DpkitError("horizon must be divisible by 2^(levels-1) of the U-Net")
 
     @property
+    def generic(self) -> bool:
+        """Whether the inputs are named store keys rather than push-cube groups."""
+        return bool(self.lowdim_inputs or self.image_inputs)
+
+    @property
     def image_keys(self) -> tuple[str, ...]:
+        if self.generic:
+            return tuple(self.image_inputs)
         return tuple(k for k in IMAGE_OBS if k in self.obs)
 
     @property
     def lowdim_keys(self) -> tuple[str, ...]:
+        if self.generic:
+            return tuple(self.lowdim_inputs)
         return ("ee_pos", "cube_pose") if "state" in self.obs else ("ee_pos",)
 
     @property
     def obs_keys(self) -> tuple[str, ...]:
         return self.lowdim_keys + self.image_keys
+
+
+def resolve_inputs(cfg: PolicyConfig, attrs: dict) -> None:
+    """Fill a policy's inputs from a store's declared keys (``observation_keys`` and
+    ``action_key`` attributes, docs/store-schema.md). ``obs`` then picks among them:
+    ``state`` takes every declared low-dim key, any other entry names a declared
+    image key. Inputs given explicitly, and stores that declare nothing (push-cube
+    recordings), are left as they are."""
+    declared = attrs.get("observation_keys")
+    if not isinstance(declared, dict):
+        return
+    if attrs.get("action_key") and cfg.action_key == "action":
+        cfg.action_key = str(attrs["action_key"])
+    if cfg.generic:
+        return
+    lowdim = [str(k) for k in declared.get("lowdim", [])]
+    images = [str(k) for k in declared.get("image", [])]
+    unknown = [o for o in cfg.obs if o != "state" and o not in images]
+    if unknown:
+        raise DpkitError(f"observation '{unknown[0]}' is not declared by the store (use 'state' for its "
+                         f"low-dim keys {', '.join(lowdim) or '(none)'}; "
+                         f"its image keys: {', '.join(images) or '(none)'})")
+    cfg.lowdim_inputs = tuple(lowdim) if "state" in cfg.obs else ()
+    cfg.image_inputs = tuple(o for o in cfg.obs if o != "state")
+    if not cfg.lowdim_inputs:
+        raise DpkitError("the policy needs the store's low-dim keys: add 'state' to --obs "
+                         f"(declared: {', '.join(lowdim) or '(none)'})")
 
 
 def preset(name: str) -> dict:

@@ -39,6 +39,15 @@ class PolicyData:
             raise DpkitError(f"store {store.path} has no episodes")
         self.cfg = cfg
         self.arrays = store.load(need)
+        for key in list(cfg.lowdim_keys) + [cfg.action_key]:
+            if self.arrays[key].ndim != 2:
+                raise DpkitError(f"store {store.path}: data/{key} has shape {self.arrays[key].shape[1:]} per step; "
+                                 f"low-dim inputs and actions need one vector (D,) per step")
+        for key in cfg.image_keys:
+            a = self.arrays[key]
+            if a.dtype != np.uint8 or a.ndim != 4 or a.shape[-1] != 3:
+                raise DpkitError(f"store {store.path}: data/{key} is {a.dtype} {a.shape[1:]} per step; "
+                                 f"image inputs need uint8 (H, W, 3)")
         for key in cfg.lowdim_keys:
             self.arrays[key] = lowdim_feature(key, self.arrays[key], cfg.cube_yaw_features)
         self.arrays[cfg.action_key] = self.arrays[cfg.action_key].astype(np.float32)

@@ -13,19 +13,20 @@ optimiser and LR-schedule state; all tensors in safetensors, the rest in JSON.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from dpkit.config import DpkitError, save_config
-from dpkit.data.store import EpisodeStore
+from dpkit.data.store import EpisodeStore, read_attrs
 from dpkit.policy.checkpoint import git_commit, read_weights, write_dir_atomically
-from dpkit.policy.config import PolicyConfig
+from dpkit.policy.config import PolicyConfig, resolve_inputs
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 
@@ -60,6 +61,7 @@ class TrainConfig:
     preset: str = "tiny"
     obs: tuple[str, ...] = ("state",)
     seed: int = 0
+    seeds: tuple[int, ...] = ()       # several: one run per seed in OUT/seed-<s>/ (``seed`` is then unused)
     resume: str = ""
     progress: bool = True
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -74,9 +76,12 @@ class TrainConfig:
             raise DpkitError("train needs --out DIR")
         self.policy.obs = tuple(self.obs)
         self.policy.preset = self.preset
+        resolve_inputs(self.policy, read_attrs(self.data))     # a store that declares its keys
         self.policy.validate()
         if self.train.steps < 1 or self.train.batch_size < 1:
             raise DpkitError("train.steps and train.batch_size must be positive")
+        if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
+            raise DpkitError(f"--seeds must be distinct non-negative integers, got {list(self.seeds)}")
 
 
 def _step_generator(seed: int, step: int, rank: int = 0) -> torch.Generator:
@@ -143,6 +148,8 @@ class Trainer:
                             "train_episodes": len(self.data.train_episodes),
                             "val_episodes": len(self.data.val_episodes)},
                 "git_commit": git_commit()}
+        if self.store.attrs.get("gym"):            # recorded in a gymnasium env: eval defaults to it
+            meta["gym"] = self.store.attrs["gym"]
         self.policy = DiffusionPolicy.build(cfg.policy, self.data.lowdim_dim, self.data.action_dim,
                                             self.data.normalizer, meta)
         self.model = self.policy.model
@@ -302,8 +309,35 @@ class Trainer:
 
 def train(cfg: TrainConfig) -> dict:
     cfg.validate()
+    if cfg.seeds:
+        return train_seeds(cfg)
     trainer = Trainer(cfg)
     if cfg.resume:
         trainer.load(Path(cfg.resume))
     return trainer.run()
 
+
+def train_seeds(cfg: TrainConfig) -> dict:
+    """One run per seed, one after the other, into ``OUT/seed-<s>/`` (each a complete run
+    with its own config, checkpoints and exact resume). With ``resume`` every seed run
+    that has saved state goes on from it; the others start."""
+    from accelerate import PartialState
+
+    out = Path(cfg.out)
+    main = PartialState().is_main_process        # under accelerate launch: every process runs each seed
+    if main:
+        out.mkdir(parents=True, exist_ok=True)
+        save_config(cfg, out / "train_config.yaml")
+    runs = []
+    for seed in cfg.seeds:
+        run_dir = out / f"seed-{seed}"
+        resume = str(run_dir) if cfg.resume and (run_dir / STATE_DIR / "state.json").is_file() else ""
+        sub = replace(cfg, seed=seed, seeds=(), out=str(run_dir), resume=resume,
+                      policy=copy.deepcopy(cfg.policy), train=copy.deepcopy(cfg.train))
+        if main:
+            print(f"seed {seed}: {run_dir}", flush=True)
+        runs.append({"seed": seed, **train(sub)})
+    losses = [r["train_loss"] for r in runs]
+    return {"out": str(out), "seeds": list(cfg.seeds), "runs": runs, "steps": runs[-1]["steps"],
+            "train_seconds": sum(r["train_seconds"] for r in runs),
+            "train_loss_mean": float(np.mean(losses)), "train_loss_std": float(np.std(losses))}

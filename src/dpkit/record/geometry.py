@@ -3,6 +3,8 @@
 All points are table-plane (x, y) in metres. The pusher (closed Panda fingertips)
 touches the cube when the EE is ``CONTACT`` behind the cube centre along the push
 direction (half the cube plus the fingertip's thickness, measured in the sim).
+For another cube size every clearance grows by ``grow`` = the change of the half size
+(0 for the standard 5 cm cube, which leaves its demonstrations unchanged).
 """
 
 from __future__ import annotations
@@ -13,6 +15,12 @@ CONTACT = 0.035     # EE-to-cube-centre distance while pushing a 5 cm cube
 STANDOFF = 0.022    # extra gap before a push starts
 ORBIT = 0.078       # radius for going around the cube
 SAFE = 0.064        # closest an EE path may pass the cube centre when not pushing
+STANDARD_CUBE = 0.05
+
+
+def size_offset(cube_size: float) -> float:
+    """How much further the pusher must stay from the centre of a cube of ``cube_size``."""
+    return (cube_size - STANDARD_CUBE) / 2
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -31,27 +39,29 @@ def segment_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
     return float(np.linalg.norm(a + t * ab - c))
 
 
-def in_contact(ee: np.ndarray, cube: np.ndarray, d: np.ndarray, lat_tol: float = 0.02) -> bool:
+def in_contact(ee: np.ndarray, cube: np.ndarray, d: np.ndarray, lat_tol: float = 0.02,
+               grow: float = 0.0) -> bool:
     """Whether the EE sits behind the cube (between touching it and the pre-push
     point), ready to push along unit direction d."""
     e = ee - cube
     along = -float(np.dot(e, d))
     lat = float(np.dot(e, perp(d)))
-    return CONTACT - 0.010 < along < CONTACT + STANDOFF + 0.008 and abs(lat) < lat_tol
+    contact = CONTACT + grow
+    return contact - 0.010 < along < contact + STANDOFF + 0.008 and abs(lat) < lat_tol
 
 
 def approach_point(ee: np.ndarray, cube: np.ndarray, d: np.ndarray, step: float,
-                   orbit: float = ORBIT) -> np.ndarray:
+                   orbit: float = ORBIT, grow: float = 0.0) -> np.ndarray:
     """Next EE waypoint on the way to the pre-push point behind the cube, going
     around the cube (on a circle of radius ``orbit``) when the straight path would hit it."""
-    pre = cube - d * (CONTACT + STANDOFF)
+    pre = cube - d * (CONTACT + grow + STANDOFF)
     e = ee - cube
     r = float(np.linalg.norm(e))
     th_e = float(np.arctan2(e[1], e[0]))
     th_p = float(np.arctan2(-d[1], -d[0]))
     dth = (th_p - th_e + np.pi) % (2 * np.pi) - np.pi
     # Already behind the cube (within 25 degrees), or a clear straight path: go straight.
-    if abs(dth) < np.deg2rad(25) or segment_distance(ee, pre, cube) >= SAFE:
+    if abs(dth) < np.deg2rad(25) or segment_distance(ee, pre, cube) >= SAFE + grow:
         return pre
     if r > orbit * 1.25:
         # Far away: head for a point on the orbit circle, at most 80 degrees round.

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
-from dpkit.record.geometry import CONTACT, SAFE, STANDOFF
+from dpkit.record.geometry import CONTACT, SAFE, STANDOFF, size_offset
 
 ALIGN_TOL = 0.015      # lateral misalignment that makes the operator line up again
 DONE_TOL = 0.007       # an axis counts as done when the cube is this close
@@ -30,6 +30,8 @@ class GridExpert:
         self.rng = rng
         self.p_pause = p_pause
         self.p_overshoot = p_overshoot
+        grow = size_offset(cfg.cube_size)
+        self.contact, self.safe = CONTACT + grow, SAFE + grow
 
     def reset(self, obs: dict) -> None:
         c0 = np.asarray(obs["cube_pose"][:2], dtype=np.float64)
@@ -78,11 +80,11 @@ class GridExpert:
     def _plan_route(self, ee: np.ndarray, cube: np.ndarray, axis: int, sign: float) -> None:
         """Axis-aligned waypoints to the point behind the cube, never through it."""
         other = 1 - axis
-        behind = cube[axis] - sign * (CONTACT + STANDOFF)
-        band = SAFE + 0.006
+        behind = cube[axis] - sign * (self.contact + STANDOFF)
+        band = self.safe + 0.006
         route = []
         beside = abs(ee[other] - cube[other]) < band
-        not_behind = sign * (ee[axis] - cube[axis]) > -(CONTACT - 0.004)
+        not_behind = sign * (ee[axis] - cube[axis]) > -(self.contact - 0.004)
         if beside and not_behind:
             side = np.sign(ee[other] - cube[other]) or self.rng.choice([-1.0, 1.0])
             route.append((other, float(cube[other] + side * band)))
@@ -136,8 +138,8 @@ class GridExpert:
             self.task = None
             return self.cmd.copy()
         misaligned = abs(ee[other] - cube[other]) > ALIGN_TOL
-        lost = sign * (ee[axis] - cube[axis]) > -(CONTACT - 0.006) or \
-            sign * (cube[axis] - ee[axis]) > CONTACT + STANDOFF + 0.03
+        lost = sign * (ee[axis] - cube[axis]) > -(self.contact - 0.006) or \
+            sign * (cube[axis] - ee[axis]) > self.contact + STANDOFF + 0.03
         if misaligned or lost:
             self._plan_route(ee, cube, axis, sign)
             return self.cmd.copy()

@@ -2,7 +2,9 @@
 
 Scripted experts run in parallel worker processes, one env each; episode ``i``
 always gets the seed ``episode_seed(seed, i)`` and results are appended in episode
-order, so the store does not depend on the number of workers. Only successful
+order, so the store does not depend on the number of workers. With ``vary`` the env
+draws each episode's variation from that seed too (docs/generalisation.md); the spec
+is kept in the store's ``env_config.vary`` and, resolved, in its ``vary`` attribute. Only successful
 demonstrations are kept unless ``keep_failed`` is set.
 """
 
@@ -15,9 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpkit.config import DpkitError, save_config, to_dict
+from dpkit.config import DpkitError, from_dict, save_config, to_dict
 from dpkit.data.store import EpisodeStore
 from dpkit.envs.config import PushCubeConfig
+from dpkit.envs.vary import describe as describe_vary
 from dpkit.eval.stats import wilson_interval
 from dpkit.record.grid import GridExpert
 from dpkit.record.smooth import SmoothExpert
@@ -42,6 +45,7 @@ class RecordConfig:
     workers: int = 0            # 0: one per CPU core
     keep_failed: bool = False
     variant: str = "push"       # push | time-critical (sets the env defaults below)
+    vary: tuple[str, ...] = ()  # per-episode variations (augmentation), e.g. colour-shift,cube_size=random
     env: PushCubeConfig = field(default_factory=PushCubeConfig)
 
     def validate(self) -> None:
@@ -54,6 +58,8 @@ class RecordConfig:
         if self.episodes < 1:
             raise DpkitError("--episodes must be at least 1")
         self.env.obs = tuple(self.obs)
+        if self.vary:
+            self.env.vary = tuple(self.vary)
         self.env.validate()
 
 
@@ -111,7 +117,6 @@ def _worker_init(env_cfg: dict) -> None:
     # forever; keep it and report it with the first job instead.
     global _WORKER_ENV, _WORKER_ERROR
     try:
-        from dpkit.config import from_dict
         from dpkit.envs.push_cube import PushCubeEnv
         _WORKER_ENV = PushCubeEnv(from_dict(PushCubeConfig, env_cfg))
     except Exception as exc:  # noqa: BLE001 - re-raised in _worker_run
@@ -129,10 +134,15 @@ def _worker_run(job: tuple[str, int, int]):
 def _open_or_create(cfg: RecordConfig) -> EpisodeStore:
     path = cfg.out
     attrs = {"env_config": to_dict(cfg.env), "action_mode": cfg.env.action_mode,
-             "strategy_names": list(STRATEGIES), "attempts": 0, "recordings": []}
+             "strategy_names": list(STRATEGIES), "attempts": 0, "recordings": [],
+             "vary": describe_vary(cfg.env.vary)}
     if os.path.exists(path):
         store = EpisodeStore.open(path, mode="a")
         old = store.attrs.get("env_config", {})
+        try:                    # a store from before a field existed holds that field's default
+            old = to_dict(from_dict(PushCubeConfig, old))
+        except DpkitError:
+            pass
         if old != to_dict(cfg.env):
             diff = sorted(k for k in set(old) | set(to_dict(cfg.env)) if old.get(k) != to_dict(cfg.env).get(k))
             raise DpkitError(f"cannot append to {path}: its env config differs in {', '.join(diff)}")
@@ -198,7 +208,7 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
         # Sessions are logged even when interrupted: the store holds what was appended.
         lo, hi = wilson_interval(succeeded, attempts)
         session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
-                   "successes": succeeded, "kept": kept, "strategies": counts}
+                   "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary)}
         recordings = list(store.attrs.get("recordings", [])) + [session]
         store.update_attrs(attempts=start + attempts, recordings=recordings)
         save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
-from dpkit.record.geometry import CONTACT, approach_point, in_contact, pursuit_aim, unit
+from dpkit.record.geometry import CONTACT, approach_point, in_contact, pursuit_aim, size_offset, unit
 
 STRAIGHT_TOL = 0.04   # |dy| below this: the cube is already on the line to the target
 LATE_STEP = 110       # a demonstrated overshoot is skipped when its leg starts later
@@ -32,6 +32,7 @@ class SmoothExpert:
         self.fast = fast
         self.p_nudge = 0.0 if fast else p_nudge
         self.p_overshoot = 0.0 if fast else p_overshoot
+        self.grow = size_offset(cfg.cube_size)
 
     def reset(self, obs: dict) -> None:
         rng, cfg = self.rng, self.cfg
@@ -96,12 +97,12 @@ class SmoothExpert:
         to_goal = goal - cube
         dist = float(np.linalg.norm(to_goal))
         d = unit(pursuit_aim(self.leg_start, goal, cube, self.lookahead) - cube)
-        if in_contact(ee, cube, d):
+        if in_contact(ee, cube, d, grow=self.grow):
             # Slow down over the last centimetres so the cube does not coast past.
             vmax = self.v_push * float(np.clip(dist / 0.06, 0.35, 1.0))
-            desired = cube - d * CONTACT + d * min(vmax * dt * 1.5, dist)
+            desired = cube - d * (CONTACT + self.grow) + d * min(vmax * dt * 1.5, dist)
         else:
-            desired = approach_point(ee, cube, d, self.v_free * dt, self.orbit)
+            desired = approach_point(ee, cube, d, self.v_free * dt, self.orbit + self.grow, self.grow)
             vmax = self.v_free
         # Velocity- and acceleration-limited following of the desired point.
         want = desired - self.cmd

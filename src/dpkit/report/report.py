@@ -3,7 +3,9 @@
 The table follows the seed's layout (Tables 5.1-5.5): one row per metric, one column
 per policy, the best value of each row in bold. Figures (success rates with 95 %
 intervals, the trajectory plots of each evaluation) are embedded as base64 PNG, so
-the HTML file can be mailed or archived on its own.
+the HTML file can be mailed or archived on its own. Policies trained with several
+seeds (names differing only in ``seed-<s>``, dpkit.eval.seeds) get the mean and spread
+across seeds beside their intervals, and a table of their own.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from dpkit.config import DpkitError, save_config  # noqa: E402
+from dpkit.eval.seeds import seed_groups  # noqa: E402
 
 
 @dataclass
@@ -60,9 +63,20 @@ def _dist(key):
     return f
 
 
+def _vary(key):
+    def f(p):
+        if key not in p:
+            return None                      # a summary from before variations existed
+        return ",".join(p[key]) or "none"
+    return f
+
+
 ROWS = [
     ("Success rate [%]", lambda p: 100 * p["success_rate"], "high", "{:.1f}"),
     ("95 % CI [%]", lambda p: p["ci95"], None, "ci"),
+    ("Across training seeds: mean ± sd [%]", _get(["_seeds"]), None, "seeds"),
+    ("Variations (evaluation)", _vary("vary"), None, "{}"),
+    ("Variations (training data)", _vary("train_vary"), None, "{}"),
     ("Episodes", _get(["episodes"]), None, "{:d}"),
     ("Denoising steps K", _get(["steps"]), None, "{}"),
     ("Mean inference time per chunk [ms]", _get(["latency_ms", "mean"]), "low", "{:.1f}"),
@@ -109,6 +123,8 @@ def _fmt(value, fmt: str) -> str:
         return "–"
     if fmt == "ci":
         return f"{100 * value[0]:.1f}–{100 * value[1]:.1f}"
+    if fmt == "seeds":
+        return f"{100 * value['success_mean']:.1f} ± {100 * value['success_std']:.1f} (n={value['n']})"
     try:
         return fmt.format(value)
     except (ValueError, TypeError):
@@ -120,7 +136,7 @@ def table(policies: list[dict]) -> list[list[tuple[str, bool]]]:
     rows = []
     for label, get, better, fmt in ROWS:
         values = [get(p) for p in policies]
-        if all(v is None for v in values):
+        if all(v is None or v == "none" for v in values):     # "none": no policy was varied
             continue
         best = None
         nums = [v for v in values if isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))]
@@ -164,10 +180,40 @@ def _figures(policies: list[dict], out: Path) -> list[tuple[str, Path]]:
     return figs
 
 
+def attach_seed_groups(policies: list[dict]) -> list[dict]:
+    """Seed groups (dpkit.eval.seeds) of the loaded policies; every member gets its
+    group's statistics as ``_seeds`` for the table."""
+    groups = seed_groups(policies)
+    by_name = {p["name"]: p for p in policies}
+    for g in groups:
+        for member in g["members"]:
+            by_name[member]["_seeds"] = g
+    return groups
+
+
+def seed_table(groups: list[dict]) -> list[list[str]]:
+    head = ["Policy (all seeds)", "Seeds", "Success mean ± sd [%]", "Range [%]",
+            "95 % CI of the mean [%]", "Pooled episodes", "Pooled Wilson 95 % CI [%]"]
+    rows = [head]
+    for g in groups:
+        rows.append([g["name"], ", ".join(map(str, g["seeds"])),
+                     f"{100 * g['success_mean']:.1f} ± {100 * g['success_std']:.1f}",
+                     f"{100 * g['success_min']:.1f}–{100 * g['success_max']:.1f}",
+                     _fmt(g["seed_ci95"], "ci"), str(g["episodes"]), _fmt(g["pooled_ci95"], "ci")])
+    return rows
+
+
+SEED_NOTE = ("Policies whose names differ only in a seed-<s> token are one policy trained with "
+             "several seeds. The t interval of the mean says what another training seed would give; "
+             "the pooled Wilson interval counts all episodes together and ignores the spread between seeds.")
+
+
 def write_report(cfg: ReportConfig) -> dict:
     policies = load_results(cfg.results)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
+    groups = attach_seed_groups(policies)
+    seeds = seed_table(groups) if groups else []
     rows = table(policies)
     figs = _figures(policies, out)
     names = [p["name"] for p in policies]
@@ -177,6 +223,11 @@ def write_report(cfg: ReportConfig) -> dict:
     for row in rows:
         md.append("| " + " | ".join(f"**{t}**" if best else t for t, best in row) + " |")
     md += ["", "Best value per row in bold (where a direction is meaningful).", ""]
+    if seeds:
+        md += ["## Across training seeds", "", "| " + " | ".join(seeds[0]) + " |",
+               "|---|" + "---|" * (len(seeds[0]) - 1)]
+        md += ["| " + " | ".join(r) + " |" for r in seeds[1:]]
+        md += ["", SEED_NOTE, ""]
     for caption, f in figs:
         md += [f"![{caption}]({f.resolve()})", ""]
     (out / "report.md").write_text("\n".join(md))
@@ -187,6 +238,13 @@ def write_report(cfg: ReportConfig) -> dict:
         cells = [f"<th scope='row'>{html.escape(row[0][0])}</th>"]
         cells += [f"<td>{'<b>' + html.escape(t) + '</b>' if best else html.escape(t)}</td>" for t, best in row[1:]]
         body.append("<tr>" + "".join(cells) + "</tr>")
+    seed_html = ""
+    if seeds:
+        head_s = "".join(f"<th>{html.escape(c)}</th>" for c in seeds[0])
+        body_s = "".join("<tr><th scope='row'>" + html.escape(r[0]) + "</th>"
+                         + "".join(f"<td>{html.escape(c)}</td>" for c in r[1:]) + "</tr>" for r in seeds[1:])
+        seed_html = (f"<h2>Across training seeds</h2><table id=\"seeds\"><thead><tr>{head_s}</tr></thead>"
+                     f"<tbody>{body_s}</tbody></table><p>{html.escape(SEED_NOTE)}</p>")
     imgs = []
     for caption, f in figs:
         data = base64.b64encode(f.read_bytes()).decode()
@@ -205,10 +263,11 @@ figure{{display:inline-block;margin:1em}} img{{max-width:100%}} figcaption{{font
 {''.join(body)}
 </tbody></table>
 <p>Best value per row in bold. Success rates carry 95 % Wilson intervals.</p>
+{seed_html}
 {''.join(imgs)}
 </body></html>
 """
     (out / "report.html").write_text(page)
     save_config(cfg, out / "report_config.yaml")
     return {"markdown": str(out / "report.md"), "html": str(out / "report.html"), "policies": names,
-            "figures": len(figs)}
+            "figures": len(figs), "seed_groups": groups}
