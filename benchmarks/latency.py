@@ -1,6 +1,6 @@
 """predict_chunk latency and training throughput of the tiny and chi2023 presets.
 
-    python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--out benchmarks/results/latency.json]
+    python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--threads T] [--out benchmarks/results/latency.json]
 
 For every preset (RGB observations, 96x96 images cropped to 84) and batch size (1,
 32), one run times: the observation encoder pass, one U-Net forward, and
@@ -103,8 +103,11 @@ def main() -> None:
     ap.add_argument("--batches", default="1,32")
     ap.add_argument("--ks", default="100,10,2,1")
     ap.add_argument("--out", default="benchmarks/results/latency.json")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch threads (0: all cores). On a loaded machine use 1: with more threads than free "
+                         "cores, the many small ops of a sampling loop wait on each other")
     args = ap.parse_args()
-    torch.set_num_threads(os.cpu_count() or 1)
+    torch.set_num_threads(args.threads or os.cpu_count() or 1)
     res = {"device": "cpu", "threads": torch.get_num_threads(), "torch": torch.__version__, "presets": []}
     for name in args.presets.split(","):
         res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],

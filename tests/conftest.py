@@ -1,7 +1,10 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
-os.environ.setdefault("OMP_NUM_THREADS", "2")
+# One torch thread: the suite's networks are tiny, and with more threads than free
+# cores (CI neighbours, a parallel job) their many small ops wait on each other —
+# a distillation test took 65 s at one thread and over 25 min at two on a loaded machine.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import pytest  # noqa: E402
 
