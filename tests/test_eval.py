@@ -82,3 +82,14 @@ def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--env", "mars",
                             "--out", str(tmp_path / "x")], capsys)
     assert code == 2 and "unknown env 'mars'" in err
+
+
+@pytest.mark.parametrize("n", [1, 7, 50, 1000])
+def test_wilson_interval_ends_are_exact(n):
+    """0/n starts at exactly 0 and n/n ends at exactly 1 (a rounding of ~1e-17 below the
+    rate once broke the report's error bars), and the interval always holds the rate."""
+    assert wilson_interval(0, n)[0] == 0.0
+    assert wilson_interval(n, n)[1] == 1.0
+    for s in range(0, n + 1, max(1, n // 10)):
+        lo, hi = wilson_interval(s, n)
+        assert 0.0 <= lo <= s / n <= hi <= 1.0

@@ -10,9 +10,9 @@ from conftest import run_cli
 from dpkit.report.report import ReportConfig, write_report
 
 
-def _summary(path, name, rate, latency):
+def _summary(path, name, rate, latency, ci95=None):
     path.mkdir(parents=True)
-    pol = {"name": name, "success_rate": rate, "ci95": [rate - 0.05, rate + 0.05], "episodes": 100,
+    pol = {"name": name, "success_rate": rate, "ci95": ci95 or [rate - 0.05, rate + 0.05], "episodes": 100,
            "successes": int(100 * rate), "steps": 10, "latency_ms": {"mean": latency, "median": latency,
                                                                        "p95": latency * 1.2},
            "trajectory_steps": 150.0, "parameters": 1000, "checkpoint_mb": 1.5, "train_loss": 0.01}
@@ -30,6 +30,15 @@ def test_table_marks_best_and_html_is_self_contained(tmp_path):
     assert "<table id=\"results\">" in html and "data:image/png;base64," in html
     assert "src='http" not in html and 'src="http' not in html
     assert r["figures"] >= 1
+
+
+def test_report_of_a_policy_that_never_succeeds(tmp_path):
+    """0 successes, with an interval whose lower end rounded a hair above 0 (summaries
+    written before the Wilson ends were made exact): the report still draws its bars."""
+    _summary(tmp_path / "a", "teacher", 0.22, 30.0)
+    _summary(tmp_path / "b", "broken", 0.0, 5.0, ci95=[6.938893903907228e-18, 0.0713])
+    r = write_report(ReportConfig(results=[str(tmp_path / "a"), str(tmp_path / "b")], out=str(tmp_path / "rep")))
+    assert r["figures"] >= 1 and (tmp_path / "rep" / "success.png").stat().st_size > 0
 
 
 def test_report_cli_errors(tmp_path, capsys):

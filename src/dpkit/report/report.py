@@ -150,8 +150,8 @@ def success_figure(policies: list[dict], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * len(policies) + 1.5), 3.4))
     xs = range(len(policies))
     rates = [100 * p["success_rate"] for p in policies]
-    err = [[100 * (p["success_rate"] - p["ci95"][0]) for p in policies],
-           [100 * (p["ci95"][1] - p["success_rate"]) for p in policies]]
+    err = [[max(0.0, 100 * (p["success_rate"] - p["ci95"][0])) for p in policies],   # matplotlib refuses < 0
+           [max(0.0, 100 * (p["ci95"][1] - p["success_rate"])) for p in policies]]
     ax.bar(xs, rates, yerr=err, capsize=4, color="tab:blue", alpha=0.8)
     ax.set_xticks(list(xs))
     ax.set_xticklabels([p["name"] for p in policies], rotation=25, ha="right", fontsize=8)
