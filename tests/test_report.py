@@ -26,6 +26,7 @@ def test_table_marks_best_and_html_is_self_contained(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     assert "| Success rate [%] | **80.0** | 70.0 |" in md
     assert "| Mean inference time per chunk [ms] | 30.0 | **5.0** |" in md
+    assert "](success.png)" in md and "](/" not in md          # relative: the folder can be moved
     html = (tmp_path / "rep" / "report.html").read_text()
     assert "<table id=\"results\">" in html and "data:image/png;base64," in html
     assert "src='http" not in html and 'src="http' not in html

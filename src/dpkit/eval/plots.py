@@ -28,17 +28,19 @@ def _records(path: Path) -> list[dict]:
 def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:
     ok = [r for r in records if r["success"] and r.get("trajectory")]
     bad = [r for r in records if not r["success"] and r.get("trajectory")]
-    for r in ok:
-        xs, ys = zip(*r["trajectory"])
-        ax.plot(ys, xs, color="tab:green", lw=0.6, alpha=0.35)
-    for r in bad:
-        xs, ys = zip(*r["trajectory"])
-        ax.plot(ys, xs, color="tab:red", lw=0.9, alpha=0.7)
+    # Opacity falls with the number of paths so that 1000 episodes show a density, not a
+    # solid blot; failures first, successes over them, so neither class hides the other.
+    for rows, color in ((bad, "tab:red"), (ok, "tab:green")):
+        alpha = min(0.7, max(0.1, 40.0 / max(len(rows), 1)))
+        for r in rows:
+            xs, ys = zip(*r["trajectory"])
+            ax.plot(ys, xs, color=color, lw=0.7, alpha=alpha)
     if bad:
         ends = [r["end"] for r in bad if r.get("end")]
         if ends:
             ex, ey = zip(*ends)
-            ax.scatter(ey, ex, marker="x", color="black", s=18, zorder=5, label="failure end")
+            ax.scatter(ey, ex, marker="x", color="black", s=18 if len(ends) < 200 else 8, lw=0.8, zorder=5,
+                       label="failure end")
     (x0, x1), (y0, y1) = env.start_x, env.start_y
     ax.add_patch(Rectangle((y0, x0), y1 - y0, x1 - x0, fill=False, ec="tab:blue", lw=1.5, label="start region"))
     ax.add_patch(Circle((env.target[1], env.target[0]), env.success_radius, fill=False, ec="black", lw=1.5,
@@ -52,7 +54,7 @@ def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) 
     ax.set_ylabel("x [m]")
     ax.plot([], [], color="tab:green", label="success")
     ax.plot([], [], color="tab:red", label="failure")
-    ax.legend(fontsize=6, loc="lower right")
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
 
 
 def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Path]:
@@ -60,7 +62,7 @@ def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Pa
     written = []
     per = {name: _records(out / name / "episodes.jsonl") for name in names}
     for name, records in per.items():
-        fig, ax = plt.subplots(figsize=(4.2, 4.6))
+        fig, ax = plt.subplots(figsize=(4.2, 4.8))
         draw_trajectories(ax, records, env, name)
         fig.tight_layout()
         path = out / name / "trajectories.png"
@@ -70,7 +72,7 @@ def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Pa
     if len(names) > 1:
         cols = min(4, len(names))
         rows = (len(names) + cols - 1) // cols
-        fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 4.4 * rows), squeeze=False)
+        fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 4.8 * rows), squeeze=False)
         for ax, name in zip(axes.flat, names):
             draw_trajectories(ax, per[name], env, name)
         for ax in list(axes.flat)[len(names):]:
