@@ -47,6 +47,15 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
     # A second run finds every output and skips the work.
     log2 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False)).run()
     assert [s["skipped"] for s in log2["steps"][:3]] == [True, True, True]
+    # --only runs that one step, reading the outputs of the steps before it.
+    import shutil
+    shutil.rmtree(out / "report")
+    log3 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False, only="report")).run()
+    assert [s["name"] for s in log3["steps"]] == ["report"] and (out / "report" / "report.html").is_file()
+    log4 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False, until="pd")).run()
+    assert [s["name"] for s in log4["steps"]] == ["demos", "teacher", "pd"]
+    code, _, err = run_cli(["experiment", str(recipe), "--size", "tiny", "--out", str(out), "--only", "nope"], capsys)
+    assert code == 2 and "--only nope: no step of that name" in err
     code, _, err = run_cli(["experiment", str(recipe), "--size", "huge", "--out", str(out)], capsys)
     assert code == 2 and "no size 'huge'" in err
 

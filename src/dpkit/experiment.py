@@ -45,7 +45,8 @@ class ExperimentConfig:
     size: str = "small"
     out: str = ""
     progress: bool = True
-    only: str = ""            # run just the step of this name (and nothing after)
+    only: str = ""            # run just the step of this name (the outputs it reads must exist)
+    until: str = ""           # run every step up to and including this one
     dry_run: bool = False     # build and check every step's config, run nothing
 
     def validate(self) -> None:
@@ -109,17 +110,25 @@ class Runner:
         (self.out / "recipe.yaml").write_text(yaml.safe_dump({"size": self.cfg.size, "vars": self.vars,
                                                               "steps": self.steps}, sort_keys=False))
         log = {"experiment": self.name, "size": self.cfg.size, "steps": []}
+        names = [next(iter(item.values())).get("name", next(iter(item))) for item in self.steps if len(item) == 1]
+        for flag, want in (("only", self.cfg.only), ("until", self.cfg.until)):
+            if want and want not in names:
+                raise DpkitError(f"--{flag} {want}: no step of that name in {self.cfg.recipe} "
+                                 f"(steps: {', '.join(names)})")
         for item in self.steps:
             if len(item) != 1 or next(iter(item)) not in KINDS:
                 raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
             kind, body = next(iter(item.items()))
             name = body.get("name", kind)
+            if self.cfg.only and name != self.cfg.only:      # not run, but later steps may read its output
+                self.outputs[name] = self.out / (f"{name}.zarr" if kind == "record" else name)
+                continue
             t0 = time.perf_counter()
             done = self._run_step(kind, name, self.step_config(body))
             log["steps"].append({"kind": kind, "name": name, "seconds": time.perf_counter() - t0,
                                  "skipped": done, "output": str(self.outputs[name])})
             (self.out / "experiment_log.json").write_text(json.dumps(log, indent=1))
-            if self.cfg.only and name == self.cfg.only:
+            if name in (self.cfg.only, self.cfg.until):
                 break
         return log
 

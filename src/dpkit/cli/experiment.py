@@ -6,7 +6,7 @@ from dpkit.experiment import ExperimentConfig, run_experiment
 
 Config = ExperimentConfig
 POSITIONAL = "recipe"
-USAGE = "experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP] [--dry-run]"
+USAGE = "experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP | --until STEP] [--dry-run]"
 
 
 def run(cfg: ExperimentConfig) -> int:
