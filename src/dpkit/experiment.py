@@ -110,18 +110,16 @@ class Runner:
         (self.out / "recipe.yaml").write_text(yaml.safe_dump({"size": self.cfg.size, "vars": self.vars,
                                                               "steps": self.steps}, sort_keys=False))
         log = {"experiment": self.name, "size": self.cfg.size, "steps": []}
-        names = [next(iter(item.values())).get("name", next(iter(item))) for item in self.steps if len(item) == 1]
-        for flag, want in (("only", self.cfg.only), ("until", self.cfg.until)):
-            if want and want not in names:
-                raise DpkitError(f"--{flag} {want}: no step of that name in {self.cfg.recipe} "
-                                 f"(steps: {', '.join(names)})")
+        if self.cfg.only or self.cfg.until:
+            names = [self._parse(item)[1] for item in self.steps]
+            for flag, want in (("only", self.cfg.only), ("until", self.cfg.until)):
+                if want and want not in names:
+                    raise DpkitError(f"--{flag} {want}: no step of that name in {self.cfg.recipe} "
+                                     f"(steps: {', '.join(names)})")
         for item in self.steps:
-            if len(item) != 1 or next(iter(item)) not in KINDS:
-                raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
-            kind, body = next(iter(item.items()))
-            name = body.get("name", kind)
+            kind, name, body = self._parse(item)
             if self.cfg.only and name != self.cfg.only:      # not run, but later steps may read its output
-                self.outputs[name] = self.out / (f"{name}.zarr" if kind == "record" else name)
+                self.outputs[name] = self._output(kind, name)
                 continue
             t0 = time.perf_counter()
             done = self._run_step(kind, name, self.step_config(body))
@@ -131,6 +129,18 @@ class Runner:
             if name in (self.cfg.only, self.cfg.until):
                 break
         return log
+
+    @staticmethod
+    def _parse(item: dict) -> tuple[str, str, dict]:
+        """A recipe step as (kind, name, body); one-line error on a malformed one."""
+        if len(item) != 1 or next(iter(item)) not in KINDS:
+            raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
+        kind, body = next(iter(item.items()))
+        return kind, body.get("name", kind), body
+
+    def _output(self, kind: str, name: str) -> Path:
+        """Where a step writes: OUT/<name>.zarr for a store, OUT/<name>/ for the rest."""
+        return self.out / (f"{name}.zarr" if kind == "record" else name)
 
     def check(self) -> dict:
         """Build every step's config as the run would (one-line error on the first bad one);
@@ -143,12 +153,9 @@ class Runner:
         from dpkit.report.report import ReportConfig
         log = {"experiment": self.name, "size": self.cfg.size, "dry_run": True, "steps": []}
         for item in self.steps:
-            if len(item) != 1 or next(iter(item)) not in KINDS:
-                raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
-            kind, body = next(iter(item.items()))
-            name = body.get("name", kind)
+            kind, name, body = self._parse(item)
             body = self.step_config(body)
-            out = self.out / (f"{name}.zarr" if kind == "record" else name)
+            out = self._output(kind, name)
             body.pop("progress", None)
             if kind == "record":
                 cfg = from_dict(RecordConfig, {**body, "out": str(out)})
@@ -178,18 +185,15 @@ class Runner:
     def _run_step(self, kind: str, name: str, body: dict) -> bool:
         """Run one step; True when it was skipped because its output exists."""
         print(f"\n== {self.name} [{self.cfg.size}]: {kind} {name}", flush=True)
+        out = self.outputs[name] = self._output(kind, name)
         if kind == "record":
             from dpkit.record.recorder import RecordConfig, record
-            out = self.out / f"{name}.zarr"
-            self.outputs[name] = out
             if out.exists():
                 return True
             progress = body.pop("progress", True)
             record(from_dict(RecordConfig, {**body, "out": str(out)}), progress=progress)
         elif kind == "score":
             from dpkit.cli.score import Config as ScoreConfig, run as run_score
-            out = self.out / name
-            self.outputs[name] = out
             if (out / "scores.json").exists():
                 return True
             body = {**body, "data": [self.ref(d) for d in body.get("data", [])], "out": str(out)}
@@ -198,8 +202,6 @@ class Runner:
         elif kind == "train":
             from dpkit.policy.config import preset, train_preset
             from dpkit.policy.train import TrainConfig, train
-            out = self.out / name
-            self.outputs[name] = out
             steps = int(body.get("train", {}).get("steps", 0) or 0)
             seeds = coerce(tuple[int, ...], body.get("seeds", ()), "seeds")
             runs = [out / f"seed-{s}" for s in seeds] or [out]          # --seeds: OUT/seed-<s>/
@@ -215,8 +217,6 @@ class Runner:
         elif kind == "distill":
             from dpkit.distill.config import DistillConfig
             from dpkit.distill.run import distill
-            out = self.out / name
-            self.outputs[name] = out
             if (out / "policy" / "policy.json").exists():
                 return True
             body = {**body, "teacher": self.ref(body["teacher"]), "out": str(out)}
@@ -225,14 +225,10 @@ class Runner:
             distill(from_dict(DistillConfig, body))
         elif kind == "eval":
             from dpkit.eval.evaluate import EvalConfig, evaluate
-            out = self.out / name
-            self.outputs[name] = out
             body = {**body, "checkpoints": [self.ref(c) for c in body["checkpoints"]], "out": str(out)}
             evaluate(from_dict(EvalConfig, body))      # resumes by itself
         elif kind == "report":
             from dpkit.report.report import ReportConfig, write_report
-            out = self.out / name
-            self.outputs[name] = out
             body = {**body, "results": [self.ref(r) for r in body["results"]], "out": str(out)}
             body.pop("progress", None)
             r = write_report(from_dict(ReportConfig, body))

@@ -230,7 +230,7 @@ def write_report(cfg: ReportConfig) -> dict:
         md += ["| " + " | ".join(r) + " |" for r in seeds[1:]]
         md += ["", SEED_NOTE, ""]
     for caption, f in figs:
-        md += [f"![{caption}]({os.path.relpath(f.resolve(), Path(out).resolve())})", ""]   # movable with its runs
+        md += [f"![{caption}]({os.path.relpath(f.resolve(), out.resolve())})", ""]   # movable with its runs
     (out / "report.md").write_text("\n".join(md))
     # HTML, self-contained
     head = "".join(f"<th>{html.escape(n)}</th>" for n in names)
