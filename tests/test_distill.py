@@ -154,3 +154,45 @@ def test_distill_cli_students_record_time_and_loss(tiny_policy, tmp_path, capsys
     obs = {"ee_pos": np.zeros((2, 2, 2), np.float32), "cube_pose": np.zeros((2, 2, 3), np.float32)}
     assert pol.predict_chunk(obs).shape == (2, 16, 2)
     assert pol.default_steps == meta["default_steps"]
+
+
+def test_weight_average_warms_up_and_caps():
+    from dpkit.distill.core import WeightAverage
+
+    lin = torch.nn.Linear(1, 1, bias=False)
+    with torch.no_grad():
+        lin.weight.fill_(0.0)
+    avg = WeightAverage(lin, max_decay=0.6, power=1.0)
+    expected = 0.0
+    for k, value in enumerate([1.0, 2.0, 3.0, 4.0], start=1):
+        with torch.no_grad():
+            lin.weight.fill_(value)
+        avg.update(lin)
+        decay = min(0.6, 1 - 1 / (1 + k))          # 0.5, then capped at 0.6
+        expected = decay * expected + (1 - decay) * value
+    avg.copy_to(lin)
+    assert lin.weight.item() == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("ema, schedule", [(0.0, "cosine"), (0.99, "constant")])
+def test_run_stage_ema_and_cosine_shrink_the_last_moves(ema, schedule):
+    """With a constant gradient, Adam moves a weight by ~lr per step: a cosine schedule
+    halves the total distance, an average of the weights lags behind the raw ones."""
+
+    class Probe(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+    def distance(**kwargs):
+        m = Probe()
+        run_stage(m, lambda im, lo, x0, g: m.w.sum(), lambda s, g: ({}, None, None), 200, 0.01,
+                  0.0, 0, 0, "probe", False, **kwargs)
+        return -m.w.item()
+
+    raw = distance()
+    assert raw == pytest.approx(2.0, rel=0.05)
+    shrunk = distance(ema=ema, lr_schedule=schedule)
+    assert shrunk < 0.8 * raw
+    if schedule == "cosine":
+        assert shrunk == pytest.approx(1.0, rel=0.05)

@@ -35,6 +35,11 @@ class DistillConfig:
     weight_decay: float = 1e-6
     progress: bool = True
     threads: int = 0
+    # The student's weights at the end of a stage: a moving average (warm-up as in the
+    # teacher's training, decay capped here; 0: the raw weights); learning-rate schedule
+    # within a stage: constant | cosine (to 0).
+    ema: float = 0.9999
+    lr_schedule: str = "constant"
     # Iterations: ``steps_per_stage`` when > 0, else ``epochs_per_stage`` epochs of the data.
     epochs_per_stage: float = 15.0
     steps_per_stage: int = 0
@@ -71,6 +76,10 @@ class DistillConfig:
             raise DpkitError(f"unknown method '{self.method}' (known: {', '.join(METHODS)})")
         if self.loss not in LOSSES:
             raise DpkitError(f"unknown loss weighting '{self.loss}' (known: {', '.join(LOSSES)})")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise DpkitError(f"unknown lr_schedule '{self.lr_schedule}' (constant | cosine)")
+        if not 0.0 <= self.ema < 1.0:
+            raise DpkitError("ema must be in [0, 1)")
         if self.student_prediction not in ("sample", "v_prediction"):
             raise DpkitError("student_prediction must be sample or v_prediction")
         ratio = self.start_steps // max(1, self.final_steps)

@@ -81,7 +81,8 @@ def consistency_distill(teacher: DiffusionModel, batches, iters: int, cfg: Disti
             pt.mul_(mu).add_(ps.detach(), alpha=1 - mu)
 
     loss = run_stage(student, loss_fn, batches, iters, cfg.lr, cfg.weight_decay, cfg.seed, 0,
-                     "consistency", cfg.progress, after_step=ema_update)
+                     "consistency", cfg.progress, after_step=ema_update, ema=cfg.ema,
+                     lr_schedule=cfg.lr_schedule)
     log(f"  consistency: {iters} iterations on a {len(grid)}-point grid, loss {loss:.6f}")
     student.cfg.diffusion.inference_steps = cfg.cd_steps
     return student, [{"stage": 0, "iterations": iters, "grid": len(grid), "loss": loss}]

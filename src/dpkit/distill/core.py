@@ -10,6 +10,7 @@ synthetic data; :func:`store_batches` builds it from the teacher's training stor
 from __future__ import annotations
 
 import copy
+import math
 from typing import Callable
 
 import numpy as np
@@ -53,15 +54,52 @@ def noised(model: DiffusionModel, x0: torch.Tensor, t: torch.Tensor, generator) 
     return a.sqrt() * x0 + (1 - a).sqrt() * noise, noise
 
 
+class WeightAverage:
+    """Exponential moving average of a model's float tensors with the warm-up of the
+    teacher's training (decay ``1 - (1 + k)^-power``, capped at ``max_decay``), as
+    diffusers' EMAModel; :meth:`copy_to` writes the average into the model."""
+
+    def __init__(self, model: torch.nn.Module, max_decay: float = 0.9999, power: float = 0.75):
+        self.max_decay, self.power, self.count = max_decay, power, 0
+        self.shadow = {k: v.detach().clone() for k, v in model.state_dict().items() if v.is_floating_point()}
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        self.count += 1
+        decay = min(self.max_decay, 1.0 - (1.0 + self.count) ** -self.power)
+        for k, v in model.state_dict().items():
+            if k in self.shadow:
+                self.shadow[k].lerp_(v.detach(), 1.0 - decay)
+
+    @torch.no_grad()
+    def copy_to(self, model: torch.nn.Module) -> None:
+        state = model.state_dict()
+        for k, v in self.shadow.items():
+            state[k].copy_(v)
+
+
 def run_stage(student: DiffusionModel, loss_fn, batches: BatchFn, iterations: int, lr: float,
               weight_decay: float, seed: int, stage: int, desc: str, progress: bool,
-              after_step: Callable[[], None] | None = None) -> float:
-    """Optimise ``student`` on ``loss_fn(images, low, actions, generator)``; mean loss of the last 10 %."""
+              after_step: Callable[[], None] | None = None, ema: float = 0.0,
+              lr_schedule: str = "constant") -> float:
+    """Optimise ``student`` on ``loss_fn(images, low, actions, generator)``; mean loss of the last 10 %.
+
+    ``ema`` > 0 keeps a moving average of the weights (warm-up as in training, capped at
+    ``ema``) and leaves it in ``student`` at the end: the stage's result is the average,
+    as the teacher's inference weights are. ``lr_schedule`` 'cosine' decays the rate to 0
+    over the stage."""
     from tqdm import tqdm
 
     student.train()
     params = [p for p in student.parameters() if p.requires_grad]
     opt = torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay, betas=(0.95, 0.999))
+    sched = None
+    if lr_schedule == "cosine":
+        sched = torch.optim.lr_scheduler.LambdaLR(
+            opt, lambda k: 0.5 * (1.0 + math.cos(math.pi * min(k, iterations) / max(1, iterations))))
+    elif lr_schedule != "constant":
+        raise ValueError(f"unknown lr schedule '{lr_schedule}' (constant | cosine)")
+    average = WeightAverage(student, max_decay=ema) if ema > 0 else None
     losses = []
     bar = tqdm(range(iterations), desc=desc, unit="it", disable=not progress, leave=False)
     for step in bar:
@@ -71,12 +109,18 @@ def run_stage(student: DiffusionModel, loss_fn, batches: BatchFn, iterations: in
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if sched is not None:
+            sched.step()
+        if average is not None:
+            average.update(student)
         if after_step is not None:
             after_step()
         losses.append(float(loss.detach()))
         if step % 10 == 0:
             bar.set_postfix(loss=f"{losses[-1]:.5f}")
     bar.close()
+    if average is not None:
+        average.copy_to(student)
     student.eval()
     tail = losses[-max(1, len(losses) // 10):]
     return float(np.mean(tail))

@@ -120,7 +120,7 @@ def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: Dis
 
         iters = int(math.ceil(iters_per_stage * (cfg.first_stage_factor if s == 0 else 1.0)))
         loss = run_stage(student, loss_fn, batches, iters, cfg.lr, cfg.weight_decay, cfg.seed, s,
-                         f"progressive {2 * n}->{n}", cfg.progress)
+                         f"progressive {2 * n}->{n}", cfg.progress, ema=cfg.ema, lr_schedule=cfg.lr_schedule)
         records.append({"stage": s, "teacher_steps": 2 * n, "student_steps": n, "iterations": iters, "loss": loss})
         log(f"  stage {s}: {2 * n} -> {n} steps, {iters} iterations, loss {loss:.5f}")
         if on_stage is not None:

@@ -59,7 +59,8 @@ def temperature_distill(teacher: DiffusionModel, batches, stages: list[StageConf
 
         iters = stage.steps or max(1, int(math.ceil(stage.epochs * cfg.epochs_scale * per_epoch)))
         loss = run_stage(student, loss_fn, batches, iters, stage.lr, cfg.weight_decay, cfg.seed, s,
-                         f"{cfg.method} stage {s} T={tau:g}", cfg.progress)
+                         f"{cfg.method} stage {s} T={tau:g}", cfg.progress, ema=cfg.ema,
+                         lr_schedule=cfg.lr_schedule)
         records.append({"stage": s, "temperature": tau, "num_train_timesteps": stage.num_train_timesteps,
                         "iterations": iters, "lr": stage.lr, "loss": loss})
         log(f"  stage {s}: T={tau:g}, {stage.num_train_timesteps} timesteps, {iters} iterations, loss {loss:.5f}")
