@@ -2,7 +2,9 @@
 #   dpkit experiment experiments/table-5.1.yaml --size small|full
 name: table-5.1
 sizes:
-  small: {demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2}
+  # small: 5000 steps per image policy (a tiny RGB run of 5000 steps took 1229 s on 2 cores,
+  # docs/policy.md; 15 000 would take about an hour each).
+  small: {demos: 199, preset: tiny, train_steps: 5000, lr: 5.0e-4, episodes: 200, workers: 2}
   full:  {demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8}
 steps:
   - record: {name: smooth, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}"}

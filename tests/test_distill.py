@@ -196,3 +196,19 @@ def test_run_stage_ema_and_cosine_shrink_the_last_moves(ema, schedule):
     assert shrunk < 0.8 * raw
     if schedule == "cosine":
         assert shrunk == pytest.approx(1.0, rel=0.05)
+
+
+def test_open_loop_benchmark_is_deterministic(tiny_policy, tmp_path):
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("open_loop", Path(__file__).parents[1] / "benchmarks/open_loop.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for name in ("a", "b"):
+        mod.main([f"{tiny_policy}@2,1", "--windows", "8", "--out", str(tmp_path / f"{name}.json")])
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text())["rows"] for n in ("a", "b"))
+    assert [r["steps"] for r in a] == [2, 1] and all(r["windows"] == 8 for r in a)
+    assert all(np.isfinite(r["mse_chunk"]) and r["mse_chunk"] > 0 for r in a)
+    assert a == b
