@@ -16,4 +16,5 @@ steps:
             train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: k10, checkpoints: [good, bad], steps: [10], names: [good-smooth-K10, bad-grid-K10],
            episodes: "${episodes}", workers: "${workers}"}
-  - report: {name: report, results: [k10], title: "Table 5.2: good vs bad demonstrations (K = 10)"}
+  - report: {name: report, results: [k10], scores: [scores],
+             title: "Table 5.2: good vs bad demonstrations (K = 10), data-quality scores beside"}

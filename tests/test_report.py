@@ -62,3 +62,28 @@ def test_html_renders_in_headless_chromium(tmp_path):
     subprocess.run(["chromium", *flags, f"--screenshot={shot}", "--window-size=1200,900", page.as_uri()],
                    capture_output=True, timeout=60)
     assert shot.exists() and shot.stat().st_size > 5000
+
+
+def test_report_puts_data_quality_beside_success(tmp_path):
+    """A policy trained on a scored store gets that store's scores as rows; one whose
+    store was not scored gets a dash."""
+    for name, rate, store in [("good", 0.7, "smooth.zarr"), ("bad", 0.4, "grid.zarr"), ("other", 0.5, "x.zarr")]:
+        _summary(tmp_path / name, name, rate, 10.0)
+        ckpt = tmp_path / "ckpt" / name
+        ckpt.mkdir(parents=True)
+        (ckpt / "policy.json").write_text(json.dumps({"dataset": {"path": str(tmp_path / store)}}))
+        doc = json.loads((tmp_path / name / "summary.json").read_text())
+        doc["policies"][0]["checkpoint"] = str(ckpt)
+        (tmp_path / name / "summary.json").write_text(json.dumps(doc))
+    scores = {"stores": {s: {"store": str(tmp_path / f"{s}.zarr"),
+                             "dataset": {"smoothness": sm, "coverage": 100.0, "diversity": 66.0, "error_handling": eh},
+                             "episodes": []}
+                         for s, sm, eh in [("smooth", 70.3, 25.9), ("grid", 32.9, 21.3)]}}
+    (tmp_path / "scores").mkdir()
+    (tmp_path / "scores" / "scores.json").write_text(json.dumps(scores))
+    write_report(ReportConfig(results=[str(tmp_path / n) for n in ("good", "bad", "other")],
+                              scores=[str(tmp_path / "scores")], out=str(tmp_path / "rep")))
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "| Training data | smooth | grid | – |" in md
+    assert "| Data quality: smoothness | **70.3** | 32.9 | – |" in md
+    assert "| Data quality: error handling | **25.9** | 21.3 | – |" in md

@@ -175,6 +175,7 @@ class Runner:
                                              "out": str(out)})
             else:
                 cfg = from_dict(ReportConfig, {**body, "results": [self.ref(r) for r in body["results"]],
+                                               "scores": [self.ref(r) for r in body.get("scores", [])],
                                                "out": str(out)})
             self.outputs[name] = out
             log["steps"].append({"kind": kind, "name": name, "seconds": 0.0, "skipped": True, "output": str(out),
@@ -229,7 +230,8 @@ class Runner:
             evaluate(from_dict(EvalConfig, body))      # resumes by itself
         elif kind == "report":
             from dpkit.report.report import ReportConfig, write_report
-            body = {**body, "results": [self.ref(r) for r in body["results"]], "out": str(out)}
+            body = {**body, "results": [self.ref(r) for r in body["results"]],
+                    "scores": [self.ref(r) for r in body.get("scores", [])], "out": str(out)}
             body.pop("progress", None)
             r = write_report(from_dict(ReportConfig, body))
             print(f"report: {r['html']}")

@@ -34,6 +34,9 @@ class ReportConfig:
     results: list[str] = field(default_factory=list)
     out: str = ""
     title: str = "dpkit evaluation report"
+    # `dpkit score` outputs (dirs or scores.json): a policy trained on a scored store
+    # gets that store's data-quality scores as rows beside its success rate.
+    scores: list[str] = field(default_factory=list)
 
     def validate(self) -> None:
         if not self.results:
@@ -90,6 +93,11 @@ ROWS = [
     ("Parameters", _get(["parameters"]), None, "{:,}"),
     ("Checkpoint size [MB]", _get(["checkpoint_mb"]), None, "{:.1f}"),
     ("Training loss", _get(["train_loss"]), None, "{:.5f}"),
+    ("Training data", _get(["_quality", "store"]), None, "{}"),
+    ("Data quality: smoothness", _get(["_quality", "smoothness"]), "high", "{:.1f}"),
+    ("Data quality: coverage", _get(["_quality", "coverage"]), "high", "{:.1f}"),
+    ("Data quality: diversity", _get(["_quality", "diversity"]), "high", "{:.1f}"),
+    ("Data quality: error handling", _get(["_quality", "error_handling"]), "high", "{:.1f}"),
     ("Distillation time [min]", _dist("seconds"), "low", "{:.2f}"),
     ("Distillation loss", _dist("final_loss"), None, "{:.5f}"),
 ]
@@ -117,6 +125,26 @@ def load_results(paths: list[str]) -> list[dict]:
         if names.count(p["name"]) > 1:
             p["name"] = f"{p['name']} ({Path(p['_dir']).name})"
     return policies
+
+
+def attach_quality(policies: list[dict], scores: list[str]) -> None:
+    """Give every policy whose training store was scored that store's dataset scores
+    (``_quality``); the store is read from the policy's checkpoint (a student's is its
+    teacher's)."""
+    by_store = {}
+    for s in scores:
+        f = Path(s) / "scores.json" if Path(s).is_dir() else Path(s)
+        if not f.is_file():
+            raise DpkitError(f"no scores.json in {s} (run dpkit score)")
+        for name, entry in json.loads(f.read_text()).get("stores", {}).items():
+            by_store[str(Path(entry["store"]).resolve())] = {"store": name, **entry["dataset"]}
+    for p in policies:
+        meta_path = Path(p.get("checkpoint", "")) / "policy.json"
+        if not meta_path.is_file():
+            continue
+        store = (json.loads(meta_path.read_text()).get("dataset") or {}).get("path")
+        if store and str(Path(store).resolve()) in by_store:
+            p["_quality"] = by_store[str(Path(store).resolve())]
 
 
 def _fmt(value, fmt: str) -> str:
@@ -211,6 +239,7 @@ SEED_NOTE = ("Policies whose names differ only in a seed-<s> token are one polic
 
 def write_report(cfg: ReportConfig) -> dict:
     policies = load_results(cfg.results)
+    attach_quality(policies, cfg.scores)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     groups = attach_seed_groups(policies)
