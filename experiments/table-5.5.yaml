@@ -19,4 +19,14 @@ steps:
   - eval: {name: tc, checkpoints: ["teacher@1", dest3, dest3/steps-2],
            names: [original-K1, dest3-1-step, dest3-2-steps], variant: time-critical,
            latency: "${latency}", fixed_latency_s: "${latency_s}", episodes: "${episodes}", workers: "${workers}"}
-  - report: {name: report, results: [tc], title: "Table 5.5: time-critical push (5 s)"}
+  # Beyond the seed: the same chain with a v-prediction student and the v-loss
+  # (experiments/distill-progressive-v.yaml), which keeps the teacher's open-loop accuracy
+  # down to one step on the push task (docs/distillation.md).
+  - distill: {name: pd-v, teacher: teacher, config: distill-progressive-v.yaml, epochs_scale: "${epochs_scale}"}
+  - eval: {name: tc-v, checkpoints: [pd-v, pd-v/steps-2], names: [pd-v-1-step, pd-v-2-steps],
+           variant: time-critical, latency: "${latency}", fixed_latency_s: "${latency_s}",
+           episodes: "${episodes}", workers: "${workers}"}
+  # Reference, not in the seed's table: what the teacher does at K = 10 when thinking is free.
+  - eval: {name: tc-ref, checkpoints: ["teacher@10"], names: [teacher-K10-no-latency], variant: time-critical,
+           latency: none, episodes: "${episodes}", workers: "${workers}"}
+  - report: {name: report, results: [tc, tc-v, tc-ref], title: "Table 5.5: time-critical push (5 s)"}

@@ -107,9 +107,10 @@ def test_toy_teacher_is_bimodal_at_many_steps_and_fails_at_one(toy_teacher):
     assert cov1 < 0.5                                     # one naive step: off the modes
 
 
-def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher):
-    cfg = DistillConfig(teacher="x", out="y", start_steps=8, final_steps=1, loss="V1", lr=1e-3,
-                        first_stage_factor=2.0, progress=False)
+@pytest.mark.parametrize("prediction, loss", [("sample", "V1"), ("v_prediction", "V2")])
+def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher, prediction, loss):
+    cfg = DistillConfig(teacher="x", out="y", start_steps=8, final_steps=1, loss=loss, lr=1e-3,
+                        student_prediction=prediction, first_stage_factor=2.0, progress=False)
     student, records = progressive(toy_teacher, toy_batches, 150, cfg, log=lambda *a: None)
     assert [r["student_steps"] for r in records] == [4, 2, 1]
     cov, rare = coverage(_samples(student, 1, "ddim_grid"))

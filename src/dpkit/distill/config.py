@@ -47,10 +47,13 @@ class DistillConfig:
     # progressive (Salimans & Ho 2022)
     start_steps: int = 16              # the teacher's sampler steps the chain starts from
     final_steps: int = 1               # halve down to this (2 or 1)
-    student_prediction: str = "sample"  # sample | v_prediction
+    # v_prediction + V2 by measurement (docs/distillation.md: the eps-teacher's weights read
+    # as v are already right at low noise; 1-step success 60.2 % vs 39.6 % for sample + V1);
+    # experiments/distill-progressive.yaml keeps the seed's sample + V1.
+    student_prediction: str = "v_prediction"  # sample | v_prediction
     final_tanh: bool = False
-    first_stage_factor: float = 2.0    # the first stage also re-parametrises eps -> sample: longer
-    loss: str = "V1"
+    first_stage_factor: float = 2.0    # the first stage also re-parametrises the output: longer
+    loss: str = "V2"
     hard_weight: float = 0.5           # V3/V4: weight of the data ("hard") term
     soft_weight: float = 0.5           # V3/V4: weight of the teacher ("soft") term
     temperature: float = 1.0           # V3/V4 temperature of the soft term
