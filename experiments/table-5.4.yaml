@@ -23,6 +23,8 @@ steps:
       train: {steps: "${train_steps}", lr: "${lr}"}
   - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, steps_per_stage: "${pd_steps}"}
   - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, steps_per_stage: "${cd_steps}"}
+  # Beyond the seed: the progressive chain with a v-prediction student (dpkit's default).
+  - distill: {name: dest3-v, teacher: teacher, config: distill-progressive-v.yaml, steps_per_stage: "${pd_steps}"}
   - distill: {name: dest1, teacher: teacher, config: distill-temperature.yaml, scale_temperature: false,
               epochs_scale: "${epochs_scale}"}
   - distill: {name: dest2-c1, teacher: teacher, config: distill-staged-config1.yaml, epochs_scale: "${epochs_scale}"}
@@ -48,4 +50,10 @@ steps:
       names: [original-K1, dest3-K1, consistency-K1]
       episodes: "${episodes}"
       workers: "${workers}"
-  - report: {name: report, results: [k10, k2, k1], title: "Table 5.4: distillation to 2 and 1 steps"}
+  - eval:
+      name: v
+      checkpoints: ["dest3-v/steps-2@2", "dest3-v@1"]
+      names: [dest3-v-K2, dest3-v-K1]
+      episodes: "${episodes}"
+      workers: "${workers}"
+  - report: {name: report, results: [k10, k2, k1, v], title: "Table 5.4: distillation to 2 and 1 steps"}
