@@ -143,8 +143,9 @@ def attach_quality(policies: list[dict], scores: list[str]) -> None:
         if not meta_path.is_file():
             continue
         store = (json.loads(meta_path.read_text()).get("dataset") or {}).get("path")
-        if store and str(Path(store).resolve()) in by_store:
-            p["_quality"] = by_store[str(Path(store).resolve())]
+        quality = by_store.get(str(Path(store).resolve())) if store else None
+        if quality is not None:
+            p["_quality"] = quality
 
 
 def _fmt(value, fmt: str) -> str:
