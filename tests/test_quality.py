@@ -417,3 +417,29 @@ def test_cli_filter_bad_input(tmp_path, capsys, args, msg):
     code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--out", str(tmp_path / "f.zarr"), *args], capsys)
     assert code == 2 and msg in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "f.zarr").exists()
+
+
+def test_cli_filter_drop_start_box(tmp_path, capsys):
+    starts = [(0.30, -0.2), (0.30, 0.15), (0.35, 0.25), (0.38, 0.0), (0.32, 0.30)]
+    eps = [line(list(s), [0.6, 0.0], 20) for s in starts]
+    make_store(tmp_path / "a.zarr", eps)
+    code, out, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-start-box", "0.28,0.40,0.10,0.28",
+                              "--out", str(tmp_path / "t.zarr")], capsys)
+    assert code == 0, err
+    new = EpisodeStore.open(tmp_path / "t.zarr")
+    assert list(new.meta("source_episode").astype(int)) == [0, 3, 4]     # episodes 1 and 2 start in the box
+    note = new.attrs["filtered"][-1]
+    assert note["dropped_in_start_box"] == [1, 2] and note["start_box"] == [0.28, 0.40, 0.10, 0.28]
+    assert "2 starting in box" in out
+    # combined with --drop-worst: the union of both
+    code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-start-box", "0.28,0.40,0.10,0.28",
+                            "--drop-worst", "1", "--out", str(tmp_path / "u.zarr")], capsys)
+    assert code == 0, err
+    assert EpisodeStore.open(tmp_path / "u.zarr").n_episodes in (2, 3)
+    # a box holding every start is refused in one line
+    code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-start-box", "0,1,-1,1",
+                            "--out", str(tmp_path / "v.zarr")], capsys)
+    assert code == 2 and "leaving none" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-start-box", "0.4,0.3,0,1",
+                            "--out", str(tmp_path / "w.zarr")], capsys)
+    assert code == 2 and "x_min < x_max" in err

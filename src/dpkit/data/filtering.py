@@ -1,4 +1,6 @@
-"""Write a new store without the worst-scoring episodes (seed thesis §5.3.1, 2a).
+"""Write a new store without the worst-scoring episodes (seed thesis §5.3.1, 2a),
+or without the episodes that start in a box of the start region (a store with a
+gap in its coverage, to test what a policy does where it saw no demonstration).
 
 The source store is opened read-only and never changed. The new store is built
 in a temporary folder beside the target and renamed into place when complete, so
@@ -57,9 +59,24 @@ def worst(scores: np.ndarray, k: int) -> np.ndarray:
     return np.sort(order[:k])
 
 
+def starts_in_box(store: EpisodeStore, box) -> np.ndarray:
+    """Indices of the episodes whose cube starts (first ``cube_pose`` x, y) inside
+    ``box`` = (x_min, x_max, y_min, y_max), edges included."""
+    x0, x1, y0, y1 = (float(v) for v in box)
+    if not (x0 < x1 and y0 < y1):
+        raise DpkitError(f"--drop-start-box {x0},{x1},{y0},{y1}: need x_min < x_max and y_min < y_max")
+    if "cube_pose" not in store.keys:
+        raise DpkitError("--drop-start-box needs a store with cube_pose")
+    first = np.concatenate([[0], store.episode_ends[:-1]]).astype(int)
+    start = np.asarray(store.load(["cube_pose"])["cube_pose"], dtype=np.float64)[first, :2]
+    x, y = start[:, 0], start[:, 1]
+    return np.nonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))[0].astype(int)
+
+
 def filter_store(source: str | Path, out: str | Path, by: str, drop_worst: str,
-                 cfg: QualityConfig | None = None, progress: bool = True) -> dict:
-    """Copy ``source`` to ``out`` without the ``drop_worst`` episodes scoring lowest in ``by``."""
+                 cfg: QualityConfig | None = None, progress: bool = True, start_box=None) -> dict:
+    """Copy ``source`` to ``out`` without the ``drop_worst`` episodes scoring lowest in
+    ``by`` and (if ``start_box`` is given) without those starting inside it."""
     from tqdm import tqdm
 
     cfg = cfg or QualityConfig()
@@ -74,15 +91,20 @@ def filter_store(source: str | Path, out: str | Path, by: str, drop_worst: str,
     E = src.n_episodes
     if E == 0:
         raise DpkitError(f"store {src_path} has no episodes to filter")
-    k = parse_drop(drop_worst, E)
+    k = parse_drop(drop_worst, E) if drop_worst not in (None, "") else 0
     if k >= E:
         raise DpkitError(f"--drop-worst {drop_worst} would drop {k} of {E} episodes, leaving none")
+    in_box = starts_in_box(src, start_box) if start_box is not None else np.zeros(0, dtype=int)
     result = score_store(src, cfg)
     scores = np.array([ep[by] for ep in result.episodes])
-    dropped = worst(scores, k)
+    dropped = np.union1d(worst(scores, k), in_box).astype(int)
     keep = np.setdiff1d(np.arange(E), dropped)
+    if len(keep) == 0:
+        raise DpkitError(f"the filter would drop all {E} episodes, leaving none")
     attrs = {k2: v for k2, v in src.attrs.items() if k2 not in ("schema_version", "format")}
-    note = {"source": str(src_path.resolve()), "by": by, "drop_worst": str(drop_worst),
+    note = {"source": str(src_path.resolve()), "by": by, "drop_worst": str(drop_worst or ""),
+            "start_box": [float(v) for v in start_box] if start_box is not None else None,
+            "dropped_in_start_box": [int(i) for i in in_box],
             "source_episodes": E, "dropped": [int(i) for i in dropped], "kept": int(len(keep)),
             "dropped_scores": [float(scores[i]) for i in dropped],
             "kept_min_score": float(scores[keep].min()),
@@ -105,5 +127,5 @@ def filter_store(source: str | Path, out: str | Path, by: str, drop_worst: str,
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return {"source": str(src_path), "out": str(out_path), "by": by, "episodes_before": E,
-            "dropped": [int(i) for i in dropped], "kept": int(len(keep)),
+            "dropped": [int(i) for i in dropped], "dropped_in_start_box": [int(i) for i in in_box], "kept": int(len(keep)),
             "threshold": note["kept_min_score"], "scores_before": result.dataset}
