@@ -11,16 +11,18 @@ from dpkit.experiment import ExperimentConfig, Runner, substitute
 RECIPE = """
 name: mini
 sizes:
-  tiny: {demos: 2, steps: 3, episodes: 2}
+  tiny: {demos: 3, steps: 3, episodes: 2}
 steps:
   - record: {name: demos, expert: smooth, episodes: "${demos}", workers: 1}
+  - filter: {name: kept, data: demos, drop_worst: 1, by: smoothness}
   - train:
       name: teacher
-      data: demos
+      data: kept
       policy: {unet: {down_dims: [16, 32], step_embed_dim: 16}}
       train: {steps: "${steps}", warmup_steps: 1}
   - distill: {name: pd, teacher: teacher, method: progressive, start_steps: 2, steps_per_stage: 1}
-  - eval: {name: ev, checkpoints: ["teacher@2", pd], episodes: "${episodes}", group: 2, workers: 1}
+  - adapt: {name: ad, policy: teacher, adaptive: {base_steps: 1, max_steps: 2}}
+  - eval: {name: ev, checkpoints: ["teacher@2", pd, ad], episodes: "${episodes}", group: 2, workers: 1}
   - report: {name: report, results: [ev]}
 """
 
@@ -40,20 +42,26 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
                                "--progress", "false"], capsys)
     assert code == 0, err
     summary = json.loads((out / "ev" / "summary.json").read_text())
-    assert [p["name"] for p in summary["policies"]] == ["teacher-k2", "pd"]
+    assert [p["name"] for p in summary["policies"]] == ["teacher-k2", "pd", "ad"]
+    assert summary["policies"][2]["kind"] == "adaptive"
+    from dpkit.data.store import EpisodeStore
+    assert EpisodeStore.open(out / "kept.zarr").n_episodes == 2             # the filter step dropped one
     assert (out / "report" / "report.html").is_file()
     log = json.loads((out / "experiment_log.json").read_text())
-    assert [s["kind"] for s in log["steps"]] == ["record", "train", "distill", "eval", "report"]
+    assert [s["kind"] for s in log["steps"]] == ["record", "filter", "train", "distill", "adapt", "eval", "report"]
     # A second run finds every output and skips the work.
     log2 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False)).run()
-    assert [s["skipped"] for s in log2["steps"][:3]] == [True, True, True]
+    assert [s["skipped"] for s in log2["steps"][:5]] == [True] * 5
+    # --dry-run builds every step's config and runs nothing
+    dry = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(tmp_path / "dry"), dry_run=True)).run()
+    assert [s["kind"] for s in dry["steps"]][1] == "filter" and not (tmp_path / "dry").exists()
     # --only runs that one step, reading the outputs of the steps before it.
     import shutil
     shutil.rmtree(out / "report")
     log3 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False, only="report")).run()
     assert [s["name"] for s in log3["steps"]] == ["report"] and (out / "report" / "report.html").is_file()
     log4 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False, until="pd")).run()
-    assert [s["name"] for s in log4["steps"]] == ["demos", "teacher", "pd"]
+    assert [s["name"] for s in log4["steps"]] == ["demos", "kept", "teacher", "pd"]
     code, _, err = run_cli(["experiment", str(recipe), "--size", "tiny", "--out", str(out), "--only", "nope"], capsys)
     assert code == 2 and "--only nope: no step of that name" in err
     code, _, err = run_cli(["experiment", str(recipe), "--size", "huge", "--out", str(out)], capsys)

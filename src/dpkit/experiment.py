@@ -1,5 +1,7 @@
 """``dpkit experiment RECIPE``: a whole experiment (record -> train -> distill -> eval -> report)
-from one recipe file, at a named size.
+from one recipe file, at a named size. Step kinds: record, filter, score, train,
+distill, adapt, eval, report — each takes the options of the ``dpkit`` command of
+that name.
 
 A recipe is YAML::
 
@@ -33,7 +35,7 @@ import yaml
 
 from dpkit.config import DpkitError, coerce, from_dict, load_recipe, merge, save_config
 
-KINDS = ("record", "train", "distill", "eval", "report", "score")
+KINDS = ("record", "filter", "score", "train", "distill", "adapt", "eval", "report")
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
@@ -140,43 +142,56 @@ class Runner:
 
     def _output(self, kind: str, name: str) -> Path:
         """Where a step writes: OUT/<name>.zarr for a store, OUT/<name>/ for the rest."""
-        return self.out / (f"{name}.zarr" if kind == "record" else name)
+        return self.out / (f"{name}.zarr" if kind in ("record", "filter") else name)
+
+    def build(self, kind: str, body: dict, out: Path):
+        """The step's config object, as ``dpkit <kind>`` would build it (one-line error
+        on a bad one); the step's own output and earlier steps' names are resolved."""
+        if kind not in ("train", "distill", "eval"):         # the others' configs have no progress flag
+            body = {k: v for k, v in body.items() if k != "progress"}
+        if kind == "record":
+            from dpkit.record.recorder import RecordConfig
+            return from_dict(RecordConfig, {**body, "out": str(out)})
+        if kind == "score":
+            from dpkit.cli.score import Config as ScoreConfig
+            return from_dict(ScoreConfig, {**body, "data": [self.ref(d) for d in body.get("data", [])],
+                                           "out": str(out)})
+        if kind == "filter":
+            from dpkit.cli.filter import Config as FilterConfig
+            return from_dict(FilterConfig, {**body, "data": self.ref(body.get("data", "")), "out": str(out)})
+        if kind == "train":
+            from dpkit.policy.config import preset, train_preset
+            from dpkit.policy.train import TrainConfig
+            p = body.get("preset", "tiny")
+            return from_dict(TrainConfig, merge({"policy": preset(p), "train": train_preset(p)},
+                                                {**body, "data": self.ref(body.get("data", "")), "out": str(out)}))
+        if kind == "distill":
+            from dpkit.distill.config import DistillConfig
+            extra = {"data": self.ref(body["data"])} if "data" in body else {}
+            return from_dict(DistillConfig, {**body, "teacher": self.ref(body.get("teacher", "")),
+                                             "out": str(out), **extra})
+        if kind == "adapt":
+            from dpkit.adapt.run import AdaptConfig
+            extra = {k: self.ref(body[k]) for k in ("data", "prober") if body.get(k)}
+            return from_dict(AdaptConfig, {**body, "policy": self.ref(body.get("policy", "")),
+                                           "out": str(out), **extra})
+        if kind == "eval":
+            from dpkit.eval.evaluate import EvalConfig
+            return from_dict(EvalConfig, {**body, "checkpoints": [self.ref(c) for c in body.get("checkpoints", [])],
+                                          "out": str(out)})
+        from dpkit.report.report import ReportConfig
+        return from_dict(ReportConfig, {**body, "results": [self.ref(r) for r in body.get("results", [])],
+                                        "scores": [self.ref(r) for r in body.get("scores", [])],
+                                        "out": str(out)})
 
     def check(self) -> dict:
         """Build every step's config as the run would (one-line error on the first bad one);
         nothing is written."""
-        from dpkit.distill.config import DistillConfig
-        from dpkit.eval.evaluate import EvalConfig
-        from dpkit.policy.config import preset, train_preset
-        from dpkit.policy.train import TrainConfig
-        from dpkit.record.recorder import RecordConfig
-        from dpkit.report.report import ReportConfig
         log = {"experiment": self.name, "size": self.cfg.size, "dry_run": True, "steps": []}
         for item in self.steps:
             kind, name, body = self._parse(item)
-            body = self.step_config(body)
             out = self._output(kind, name)
-            body.pop("progress", None)
-            if kind == "record":
-                cfg = from_dict(RecordConfig, {**body, "out": str(out)})
-            elif kind == "score":
-                from dpkit.cli.score import Config as ScoreConfig
-                cfg = from_dict(ScoreConfig, {**body, "data": [self.ref(d) for d in body.get("data", [])],
-                                              "out": str(out)})
-            elif kind == "train":
-                p = body.get("preset", "tiny")
-                cfg = from_dict(TrainConfig, merge({"policy": preset(p), "train": train_preset(p)},
-                                                   {**body, "data": self.ref(body["data"]), "out": str(out)}))
-            elif kind == "distill":
-                extra = {"data": self.ref(body["data"])} if "data" in body else {}
-                cfg = from_dict(DistillConfig, {**body, "teacher": self.ref(body["teacher"]), "out": str(out), **extra})
-            elif kind == "eval":
-                cfg = from_dict(EvalConfig, {**body, "checkpoints": [self.ref(c) for c in body["checkpoints"]],
-                                             "out": str(out)})
-            else:
-                cfg = from_dict(ReportConfig, {**body, "results": [self.ref(r) for r in body["results"]],
-                                               "scores": [self.ref(r) for r in body.get("scores", [])],
-                                               "out": str(out)})
+            cfg = self.build(kind, self.step_config(body), out)
             self.outputs[name] = out
             log["steps"].append({"kind": kind, "name": name, "seconds": 0.0, "skipped": True, "output": str(out),
                                  "config": cfg})
@@ -187,53 +202,46 @@ class Runner:
         """Run one step; True when it was skipped because its output exists."""
         print(f"\n== {self.name} [{self.cfg.size}]: {kind} {name}", flush=True)
         out = self.outputs[name] = self._output(kind, name)
-        if kind == "record":
-            from dpkit.record.recorder import RecordConfig, record
-            if out.exists():
-                return True
-            progress = body.pop("progress", True)
-            record(from_dict(RecordConfig, {**body, "out": str(out)}), progress=progress)
-        elif kind == "score":
-            from dpkit.cli.score import Config as ScoreConfig, run as run_score
-            if (out / "scores.json").exists():
-                return True
-            body = {**body, "data": [self.ref(d) for d in body.get("data", [])], "out": str(out)}
-            body.pop("progress", None)
-            run_score(from_dict(ScoreConfig, body))
-        elif kind == "train":
-            from dpkit.policy.config import preset, train_preset
-            from dpkit.policy.train import TrainConfig, train
+        progress = body.get("progress", True)
+        if kind == "train":
             steps = int(body.get("train", {}).get("steps", 0) or 0)
             seeds = coerce(tuple[int, ...], body.get("seeds", ()), "seeds")
             runs = [out / f"seed-{s}" for s in seeds] or [out]          # --seeds: OUT/seed-<s>/
             if all(_trained(run, steps) for run in runs):
                 return True
-            name_ = body.get("preset", "tiny")
-            body = merge({"policy": preset(name_), "train": train_preset(name_)}, body)
-            body["data"] = self.ref(body["data"])
-            body["out"] = str(out)
             if any((run / "train_state" / "state.json").exists() for run in runs):
-                body["resume"] = str(out)
-            train(from_dict(TrainConfig, body))
+                body = {**body, "resume": str(out)}
+        done = {"record": out.exists(), "filter": out.exists(),
+                "score": (out / "scores.json").exists(),
+                "distill": (out / "policy" / "policy.json").exists(),
+                "adapt": (out / "policy" / "policy.json").exists()}.get(kind, False)
+        if done:
+            return True
+        cfg = self.build(kind, body, out)
+        if kind == "record":
+            from dpkit.record.recorder import record
+            record(cfg, progress=progress)
+        elif kind == "score":
+            from dpkit.cli.score import run as run_score
+            run_score(cfg)
+        elif kind == "filter":
+            from dpkit.cli.filter import run as run_filter
+            run_filter(cfg)
+        elif kind == "train":
+            from dpkit.policy.train import train
+            train(cfg)
         elif kind == "distill":
-            from dpkit.distill.config import DistillConfig
             from dpkit.distill.run import distill
-            if (out / "policy" / "policy.json").exists():
-                return True
-            body = {**body, "teacher": self.ref(body["teacher"]), "out": str(out)}
-            if "data" in body:
-                body["data"] = self.ref(body["data"])
-            distill(from_dict(DistillConfig, body))
+            distill(cfg)
+        elif kind == "adapt":
+            from dpkit.adapt.run import make_adaptive
+            make_adaptive(cfg)
         elif kind == "eval":
-            from dpkit.eval.evaluate import EvalConfig, evaluate
-            body = {**body, "checkpoints": [self.ref(c) for c in body["checkpoints"]], "out": str(out)}
-            evaluate(from_dict(EvalConfig, body))      # resumes by itself
+            from dpkit.eval.evaluate import evaluate
+            evaluate(cfg)      # resumes by itself
         elif kind == "report":
-            from dpkit.report.report import ReportConfig, write_report
-            body = {**body, "results": [self.ref(r) for r in body["results"]],
-                    "scores": [self.ref(r) for r in body.get("scores", [])], "out": str(out)}
-            body.pop("progress", None)
-            r = write_report(from_dict(ReportConfig, body))
+            from dpkit.report.report import write_report
+            r = write_report(cfg)
             print(f"report: {r['html']}")
         return False
 
