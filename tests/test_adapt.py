@@ -70,3 +70,31 @@ def test_adapt_cli_and_eval_log_every_call(tiny_policy, tmp_path, capsys):
     log = rows[0]["call_log"]
     assert len(log) == rows[0]["calls"] and {"steps", "criticality", "speed"} <= set(log[0])
     assert 1.0 <= summary["policies"][0]["nfe_per_call"] <= 3.0
+
+
+def test_adaptive_benchmark_splits_by_start_box(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location("adaptive_bench", Path(__file__).parents[1] / "benchmarks/adaptive.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    folder = tmp_path / "ev" / "ad"
+    folder.mkdir(parents=True)
+    eps = [  # two in the box (one success), two outside (both successes)
+        {"success": True, "start": [0.30, 0.20], "nfe": 6, "calls": 2,
+         "call_log": [{"steps": 2, "criticality": 0.0, "speed": 1.0}, {"steps": 4, "criticality": 1.0, "speed": 0.5}]},
+        {"success": False, "start": [0.35, 0.25], "nfe": 8, "calls": 2,
+         "call_log": [{"steps": 4, "criticality": 1.0, "speed": 0.5}, {"steps": 4, "criticality": 1.0, "speed": 0.5}]},
+        {"success": True, "start": [0.30, -0.20], "nfe": 4, "calls": 2, "call_log": [{"steps": 2}, {"steps": 2}]},
+        {"success": True, "start": [0.39, 0.00], "nfe": 4, "calls": 2},
+    ]
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in eps))
+    out = tmp_path / "r.json"
+    assert bench.main([str(folder), "--box", "0.28,0.40,0.12,0.30", "--out", str(out)]) == 0
+    row = json.loads(out.read_text())["policies"][0]
+    assert row["all"]["successes"] == 3 and row["nfe_per_call"] == pytest.approx(22 / 8)
+    assert (row["in_box"]["n"], row["in_box"]["successes"]) == (2, 1)
+    assert (row["outside_box"]["n"], row["outside_box"]["successes"]) == (2, 2)
+    assert row["criticality_mean"] == {"success": 0.5, "failure": 1.0}
+    assert row["calls_per_k"] == {"2": 1, "4": 3} and row["mean_speed"] == pytest.approx(0.625)
+    assert "gap 50.0 %" in capsys.readouterr().out
