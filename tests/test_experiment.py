@@ -71,8 +71,8 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
 def test_repository_recipes_parse_at_both_sizes():
     from pathlib import Path
     root = Path(__file__).resolve().parents[1] / "experiments"
-    recipes = sorted(root.glob("table-*.yaml"))
-    assert len(recipes) >= 4
+    recipes = sorted(root.glob("table-*.yaml")) + [root / "adaptive.yaml"]
+    assert len(recipes) >= 5
     for path in recipes:
         for size in ("small", "full"):
             r = Runner(ExperimentConfig(recipe=str(path), size=size))
