@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dpkit.data.filtering import inside_box
 from dpkit.eval.stats import wilson_interval
 
 
@@ -38,8 +39,7 @@ def summarise(folder: Path, box=None) -> dict:
     out = {"policy": folder.name, "path": str(folder), "all": _rate([e["success"] for e in eps]),
            "nfe_per_call": float(sum(e["nfe"] for e in eps) / max(1, sum(e["calls"] for e in eps)))}
     if box is not None:
-        x0, x1, y0, y1 = box
-        inside = [x0 <= e["start"][0] <= x1 and y0 <= e["start"][1] <= y1 for e in eps]
+        inside = inside_box([e["start"] for e in eps], box)
         out["in_box"] = _rate([e["success"] for e, i in zip(eps, inside) if i])
         out["outside_box"] = _rate([e["success"] for e, i in zip(eps, inside) if not i])
     logs = [(e["success"], c) for e in eps for c in e.get("call_log", []) if "criticality" in c]
@@ -52,6 +52,10 @@ def summarise(folder: Path, box=None) -> dict:
         speeds = [c.get("speed", 1.0) for _, c in logs]
         out["mean_speed"] = float(np.mean(speeds))
     return out
+
+
+def _num(v) -> str:
+    return "-" if v is None else f"{v:.3f}"
 
 
 def _pct(r: dict) -> str:
@@ -74,8 +78,7 @@ def main(argv=None) -> int:
             line += f"  gap {_pct(r['in_box'])}  outside {_pct(r['outside_box'])}"
         if "criticality_mean" in r:
             cm = r["criticality_mean"]
-            line += (f"  c(success) {cm['success'] if cm['success'] is None else round(cm['success'], 3)}"
-                     f" c(failure) {cm['failure'] if cm['failure'] is None else round(cm['failure'], 3)}"
+            line += (f"  c(success) {_num(cm['success'])} c(failure) {_num(cm['failure'])}"
                      f"  K {r['calls_per_k']}  speed {r['mean_speed']:.2f}")
         print(line)
     if args.out:

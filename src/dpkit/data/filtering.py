@@ -59,6 +59,13 @@ def worst(scores: np.ndarray, k: int) -> np.ndarray:
     return np.sort(order[:k])
 
 
+def inside_box(xy, box) -> np.ndarray:
+    """Which (x, y) points lie in ``box`` = (x_min, x_max, y_min, y_max), edges included."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    x0, x1, y0, y1 = (float(v) for v in box)
+    return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+
+
 def starts_in_box(store: EpisodeStore, box) -> np.ndarray:
     """Indices of the episodes whose cube starts (first ``cube_pose`` x, y) inside
     ``box`` = (x_min, x_max, y_min, y_max), edges included."""
@@ -68,9 +75,8 @@ def starts_in_box(store: EpisodeStore, box) -> np.ndarray:
     if "cube_pose" not in store.keys:
         raise DpkitError("--drop-start-box needs a store with cube_pose")
     first = np.concatenate([[0], store.episode_ends[:-1]]).astype(int)
-    start = np.asarray(store.load(["cube_pose"])["cube_pose"], dtype=np.float64)[first, :2]
-    x, y = start[:, 0], start[:, 1]
-    return np.nonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))[0].astype(int)
+    start = store.load(["cube_pose"])["cube_pose"][first, :2]
+    return np.nonzero(inside_box(start, box))[0].astype(int)
 
 
 def filter_store(source: str | Path, out: str | Path, by: str, drop_worst: str,
