@@ -36,6 +36,9 @@ import yaml
 from dpkit.config import DpkitError, coerce, from_dict, load_recipe, merge, save_config
 
 KINDS = ("record", "filter", "score", "train", "distill", "adapt", "eval", "report")
+# the file whose presence means a step is done (train checks its step count; eval resumes itself)
+_DONE_MARKER = {"record": "", "filter": "", "score": "scores.json",
+                "distill": "policy/policy.json", "adapt": "policy/policy.json"}
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
@@ -211,11 +214,7 @@ class Runner:
                 return True
             if any((run / "train_state" / "state.json").exists() for run in runs):
                 body = {**body, "resume": str(out)}
-        done = {"record": out.exists(), "filter": out.exists(),
-                "score": (out / "scores.json").exists(),
-                "distill": (out / "policy" / "policy.json").exists(),
-                "adapt": (out / "policy" / "policy.json").exists()}.get(kind, False)
-        if done:
+        if kind in _DONE_MARKER and (out / _DONE_MARKER[kind]).exists():
             return True
         cfg = self.build(kind, body, out)
         if kind == "record":
