@@ -4,20 +4,27 @@
 # One recording serves both: recorded in ee_rel mode, its 'action' holds the relative
 # deltas and 'ee_target' the absolute targets. Evaluation seeds (1) differ from the
 # recording seed (0).
-#   dpkit experiment experiments/gen-cube-size.yaml --size small|full [--dry-run]
+#   dpkit experiment experiments/gen-cube-size.yaml --size small|full|state [--dry-run]
+# `state`: the same question with state observations (cube pose, no camera) and the tiny
+# state policy of Table 5.4 (U-Net 32/64/128, 15 000 steps): 6 trainings fit a 2-core CPU
+# in about 1.5 h (threads 1: run `--only absolute` and `--only relative` side by side).
 name: gen-cube-size
 sizes:
-  small: {demos: 199, preset: tiny, obs: [rgb], train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2,
-          seeds: [0, 1, 2]}
-  full:  {demos: 199, preset: chi2023, obs: [rgb], train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
-          seeds: [0, 1, 2]}
+  small: {demos: 199, preset: tiny, obs: [rgb], record_obs: [state, rgb], unet_dims: [32, 64, 128],
+          train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2, threads: 0, seeds: [0, 1, 2]}
+  full:  {demos: 199, preset: chi2023, obs: [rgb], record_obs: [state, rgb], unet_dims: [256, 512, 1024],
+          train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, threads: 0, seeds: [0, 1, 2]}
+  state: {demos: 199, preset: tiny, obs: [state], record_obs: [state], unet_dims: [32, 64, 128],
+          train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2, threads: 1, seeds: [0, 1, 2]}
 steps:
-  - record: {name: demos, expert: smooth, episodes: "${demos}", obs: [state, rgb], seed: 0, workers: "${workers}",
+  - record: {name: demos, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   - train: {name: absolute, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
+            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
   - train: {name: relative, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: action}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {action_key: action, unet: {down_dims: "${unet_dims}"}},
+            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
   - eval: {name: eval-5cm, checkpoints: [absolute, relative], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-smaller, checkpoints: [absolute, relative], steps: [10], seed: 1,

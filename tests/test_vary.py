@@ -237,11 +237,12 @@ def test_seed_spread_in_summary_and_report(tmp_path):
 
 
 # ------------------------------------------------------------------ recipes
-@pytest.mark.parametrize("recipe", ["gen-colour-shift.yaml", "gen-cube-size.yaml"])
-def test_generalisation_recipes_check_at_both_sizes(recipe, capsys):
+@pytest.mark.parametrize("recipe, sizes", [("gen-colour-shift.yaml", ("small", "full")),
+                                           ("gen-cube-size.yaml", ("small", "full", "state"))])
+def test_generalisation_recipes_check_at_every_size(recipe, sizes, capsys):
     from dpkit.experiment import ExperimentConfig, Runner
     path = Path(__file__).resolve().parents[1] / "experiments" / recipe
-    for size in ("small", "full"):
+    for size in sizes:
         log = Runner(ExperimentConfig(recipe=str(path), size=size, dry_run=True)).run()
         kinds = [s["kind"] for s in log["steps"]]
         assert kinds[0] == "record" and "eval" in kinds and kinds[-1] == "report"
