@@ -234,6 +234,8 @@ def test_seed_spread_in_summary_and_report(tmp_path):
     assert "## Across training seeds" in md and "| rgb | 0, 1, 2 | 70.0 ± 10.0 | 60.0–80.0 |" in md
     assert "id=\"seeds\"" in (tmp_path / "rep" / "report.html").read_text()
     assert r["seed_groups"][0]["n"] == 3
+    assert r["figures"] >= 2 and "![Across training seeds" in md and "](seeds.png)" in md
+    assert (tmp_path / "rep" / "seeds.png").stat().st_size > 0
 
 
 # ------------------------------------------------------------------ recipes

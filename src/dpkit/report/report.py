@@ -194,8 +194,40 @@ def success_figure(policies: list[dict], path: Path) -> Path:
     return path
 
 
-def _figures(policies: list[dict], out: Path) -> list[tuple[str, Path]]:
+def seed_figure(groups: list[dict], policies: list[dict], path: Path) -> Path:
+    """Per seed group: every seed's success rate as a dot, the mean with its t interval
+    over seeds (thick), and the pooled Wilson interval of all episodes (thin, offset)."""
+    rate = {p["name"]: 100 * p["success_rate"] for p in policies}
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(groups) + 1.5), 3.4))
+    for i, g in enumerate(groups):
+        mean = 100 * g["success_mean"]
+        lo, hi = (100 * v for v in g["seed_ci95"])
+        ax.errorbar(i, mean, yerr=[[mean - lo], [hi - mean]], fmt="o", color="tab:blue", ms=7,
+                    capsize=5, lw=2, label="mean, t 95 % CI over seeds" if i == 0 else None)
+        pooled = 100 * g["successes"] / max(g["episodes"], 1)
+        plo, phi = (100 * v for v in g["pooled_ci95"])
+        ax.errorbar(i + 0.2, pooled, yerr=[[pooled - plo], [phi - pooled]], fmt="s", color="tab:gray",
+                    ms=4, capsize=3, lw=1, label="pooled episodes, Wilson 95 % CI" if i == 0 else None)
+        ax.scatter([i - 0.15] * len(g["members"]), [rate[m] for m in g["members"]], color="tab:orange",
+                   s=18, zorder=3, label="one training seed" if i == 0 else None)
+    ax.set_xticks(range(len(groups)))
+    ax.set_xticklabels([g["name"] for g in groups], rotation=25, ha="right", fontsize=8)
+    ax.set_xlim(-0.6, len(groups) - 0.4)
+    ax.set_ylabel("success rate [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _figures(policies: list[dict], out: Path, groups: list[dict] = ()) -> list[tuple[str, Path]]:
     figs = [("Success rates with 95 % Wilson intervals", success_figure(policies, out / "success.png"))]
+    if groups:
+        figs.append(("Across training seeds: each seed, the mean with its t interval, the pooled interval",
+                     seed_figure(groups, policies, out / "seeds.png")))
     seen = set()
     for p in policies:
         d = Path(p["_dir"])
@@ -246,7 +278,7 @@ def write_report(cfg: ReportConfig) -> dict:
     groups = attach_seed_groups(policies)
     seeds = seed_table(groups) if groups else []
     rows = table(policies)
-    figs = _figures(policies, out)
+    figs = _figures(policies, out, groups)
     names = [p["name"] for p in policies]
     # Markdown
     md = [f"# {cfg.title}", "", "| Metric | " + " | ".join(names) + " |",
