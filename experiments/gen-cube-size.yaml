@@ -3,7 +3,7 @@
 # on smaller (4-4.5 cm) and on larger (5.5-6 cm) cubes; 3 training seeds each.
 # One recording serves both: recorded in ee_rel mode, its 'action' holds the relative
 # deltas and 'ee_target' the absolute targets. Evaluation seeds (1) differ from the
-# recording seed (0).
+# recording seed (0). A third policy (absolute actions) is trained on cubes of 4-6 cm.
 #   dpkit experiment experiments/gen-cube-size.yaml --size small|full|state [--dry-run]
 # `state`: the same question with state observations (cube pose, no camera) and the tiny
 # state policy of Table 5.4 (U-Net 32/64/128) at 4000 steps and 100 episodes per policy
@@ -19,17 +19,23 @@ sizes:
 steps:
   - record: {name: demos, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
-  - train: {name: absolute, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
+  # "Trained varied": the same expert on cubes of 4-6 cm (the cube-size set), absolute actions.
+  - record: {name: demos-varied, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0,
+             workers: "${workers}", env: {action_mode: ee_rel}, vary: [cube-size]}
+  - train: {name: absolute,  data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
             policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
             train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
   - train: {name: relative, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
             policy: {action_key: action, unet: {down_dims: "${unet_dims}"}},
             train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
-  - eval: {name: eval-5cm, checkpoints: [absolute, relative], steps: [10], seed: 1,
+  - train: {name: absolute-varied, data: demos-varied, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
+            policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
+            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
+  - eval: {name: eval-5cm, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
-  - eval: {name: eval-smaller, checkpoints: [absolute, relative], steps: [10], seed: 1,
+  - eval: {name: eval-smaller, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}", vary: [cube-small]}
-  - eval: {name: eval-larger, checkpoints: [absolute, relative], steps: [10], seed: 1,
+  - eval: {name: eval-larger, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}", vary: [cube-large]}
   - report: {name: report, results: [eval-5cm, eval-smaller, eval-larger],
-             title: "Generalisation: cube size, absolute vs relative EE actions (K = 10, 3 seeds)"}
+             title: "Generalisation: cube size, absolute vs relative EE actions, plain vs varied training (K = 10, 3 seeds)"}
