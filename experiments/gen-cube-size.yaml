@@ -6,8 +6,8 @@
 # recording seed (0). A third policy (absolute actions) is trained on cubes of 4-6 cm.
 #   dpkit experiment experiments/gen-cube-size.yaml --size small|full|state [--dry-run]
 # `state`: the same question with state observations (cube pose, no camera) and the tiny
-# state policy of Table 5.4 (U-Net 32/64/128) at 4000 steps and 100 episodes per policy
-# (300 per action mode over the 3 seeds): sized to fit a 2-core CPU in about 2 h.
+# state policy of Table 5.4 (U-Net 32/64/128) at 4000 steps and 50 episodes per policy
+# (150 per policy and condition over the 3 seeds): sized to fit a 2-core CPU in about 2.5 h.
 name: gen-cube-size
 sizes:
   small: {demos: 199, preset: tiny, obs: [rgb], record_obs: [state, rgb], unet_dims: [32, 64, 128],
@@ -15,7 +15,7 @@ sizes:
   full:  {demos: 199, preset: chi2023, obs: [rgb], record_obs: [state, rgb], unet_dims: [256, 512, 1024],
           train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, threads: 0, seeds: [0, 1, 2]}
   state: {demos: 199, preset: tiny, obs: [state], record_obs: [state], unet_dims: [32, 64, 128],
-          train_steps: 4000, lr: 5.0e-4, episodes: 100, workers: 2, threads: 0, seeds: [0, 1, 2]}
+          train_steps: 4000, lr: 5.0e-4, episodes: 50, workers: 2, threads: 0, seeds: [0, 1, 2]}
 steps:
   - record: {name: demos, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
