@@ -10,27 +10,24 @@
 # (150 per policy and condition over the 3 seeds): sized to fit a 2-core CPU in about 2.5 h.
 name: gen-cube-size
 sizes:
-  small: {demos: 199, preset: tiny, obs: [rgb], record_obs: [state, rgb], unet_dims: [32, 64, 128],
-          train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2, threads: 0, seeds: [0, 1, 2]}
-  full:  {demos: 199, preset: chi2023, obs: [rgb], record_obs: [state, rgb], unet_dims: [256, 512, 1024],
-          train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, threads: 0, seeds: [0, 1, 2]}
-  state: {demos: 199, preset: tiny, obs: [state], record_obs: [state], unet_dims: [32, 64, 128],
-          train_steps: 4000, lr: 5.0e-4, episodes: 50, workers: 2, threads: 0, seeds: [0, 1, 2]}
+  small: {demos: 199, preset: tiny, obs: [rgb], record_obs: [state, rgb],
+          train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2, seeds: [0, 1, 2]}
+  full:  {demos: 199, preset: chi2023, obs: [rgb], record_obs: [state, rgb],
+          train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, seeds: [0, 1, 2]}
+  state: {demos: 199, preset: tiny, obs: [state], record_obs: [state],
+          train_steps: 4000, lr: 5.0e-4, episodes: 50, workers: 2, seeds: [0, 1, 2]}
 steps:
   - record: {name: demos, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   # "Trained varied": the same expert on cubes of 4-6 cm (the cube-size set), absolute actions.
   - record: {name: demos-varied, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0,
              workers: "${workers}", env: {action_mode: ee_rel}, vary: [cube-size]}
-  - train: {name: absolute,  data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
-            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
+  - train: {name: absolute, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
+            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: relative, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: action, unet: {down_dims: "${unet_dims}"}},
-            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
+            policy: {action_key: action}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: absolute-varied, data: demos-varied, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
-            train: {steps: "${train_steps}", lr: "${lr}", threads: "${threads}"}}
+            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: eval-5cm, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-smaller, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
