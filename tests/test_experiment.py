@@ -81,6 +81,22 @@ def test_repository_recipes_parse_at_both_sizes():
             assert "${" not in json.dumps(r.steps), (path, size)
 
 
+def test_action_space_recipe_trains_both_action_keys_on_one_relative_recording():
+    from pathlib import Path
+    recipe = Path(__file__).resolve().parents[1] / "experiments" / "action-space.yaml"
+    for size in ("small", "full"):
+        log = Runner(ExperimentConfig(recipe=str(recipe), size=size, dry_run=True)).run()
+        cfg = {s["name"]: s["config"] for s in log["steps"]}
+        assert cfg["demos"].env.action_mode == "ee_rel" and cfg["demos"].expert == "smooth"
+        assert cfg["absolute"].policy.action_key == "ee_target" and cfg["relative"].policy.action_key == "action"
+        assert cfg["absolute"].data == cfg["relative"].data == str(cfg["demos"].out)
+        for field in ("preset", "seed"):
+            assert getattr(cfg["absolute"], field) == getattr(cfg["relative"], field)
+        assert cfg["absolute"].policy.unet == cfg["relative"].policy.unet
+        assert cfg["absolute"].train == cfg["relative"].train
+        assert cfg["k10"].checkpoints == [str(cfg["absolute"].out), str(cfg["relative"].out)]
+
+
 
 
 
