@@ -6,7 +6,7 @@ import pytest
 
 from conftest import run_cli
 from dpkit.eval.evaluate import EvalConfig, evaluate
-from dpkit.eval.stats import wilson_interval
+from dpkit.eval.stats import paired_comparison, wilson_interval
 
 KEYS = ("episode", "seed", "success", "steps", "final_dist", "trajectory")
 
@@ -93,3 +93,16 @@ def test_wilson_interval_ends_are_exact(n):
     for s in range(0, n + 1, max(1, n // 10)):
         lo, hi = wilson_interval(s, n)
         assert 0.0 <= lo <= s / n <= hi <= 1.0
+
+
+def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnemar_p():
+    a = {i: i < 5 for i in range(10)}                     # wins 0-4
+    b = {i: 3 <= i < 8 for i in range(10)}                # wins 3-7
+    r = paired_comparison(a, b)
+    assert (r["a_only"], r["b_only"], r["both"], r["episodes"]) == (3, 3, 2, 10) and r["p_value"] == 1.0
+    r = paired_comparison({i: False for i in range(5)}, {i: True for i in range(5)})
+    assert r["b_only"] == 5 and abs(r["p_value"] - 2 / 32) < 1e-12          # 2 * 0.5**5
+    big = paired_comparison({i: i < 46 for i in range(67)}, {i: i >= 46 for i in range(67)})
+    assert abs(big["p_value"] - 0.003065) < 1e-5                            # 46 vs 21 discordant
+    with pytest.raises(ValueError, match="not shared"):
+        paired_comparison({0: True, 1: False}, {0: True, 2: False})

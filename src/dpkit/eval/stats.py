@@ -31,3 +31,21 @@ def latency_summary(samples_s) -> dict[str, float]:
         return {"mean": float("nan"), "median": float("nan"), "p95": float("nan"), "max": float("nan"), "n": 0}
     return {"mean": float(a.mean()), "median": float(np.median(a)), "p95": float(np.percentile(a, 95)),
             "max": float(a.max()), "n": int(a.size)}
+
+
+def paired_comparison(a: dict[int, bool], b: dict[int, bool]) -> dict:
+    """Two policies on the same seeded episodes (episode index -> success): the
+    discordant counts and the exact two-sided McNemar p-value.
+
+    Only episodes one policy wins and the other loses carry information about which is
+    better; under "equally good" each such episode is a fair coin, so p is a binomial
+    tail of the smaller count. Episodes present in only one of the two are an error.
+    """
+    if set(a) != set(b):
+        raise ValueError(f"the evaluations differ in their episodes ({len(set(a) ^ set(b))} not shared)")
+    a_only = sum(1 for k in a if a[k] and not b[k])
+    b_only = sum(1 for k in a if b[k] and not a[k])
+    n = a_only + b_only
+    tail = sum(math.comb(n, i) for i in range(min(a_only, b_only) + 1)) / 2.0 ** n if n else 1.0
+    return {"episodes": len(a), "a_only": a_only, "b_only": b_only, "both": sum(1 for k in a if a[k] and b[k]),
+            "p_value": min(1.0, 2.0 * tail)}

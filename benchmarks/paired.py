@@ -1,0 +1,47 @@
+"""Paired comparison of two evaluations of the same seeded episodes.
+
+    python benchmarks/paired.py RUN_A/POLICY_A RUN_B/POLICY_B [--out FILE.json]
+
+Each argument is a policy folder of a `dpkit eval` run (the one that holds
+`episodes.jsonl`). Prints both success rates, the episodes only one of them wins and
+the exact McNemar p-value (dpkit.eval.stats.paired_comparison).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from dpkit.eval.stats import paired_comparison
+
+
+def successes(folder: Path) -> dict[int, bool]:
+    path = folder / "episodes.jsonl"
+    if not path.is_file():
+        sys.exit(f"error: {path} not found (give a policy folder of a dpkit eval run)")
+    return {int(e["episode"]): bool(e["success"]) for e in map(json.loads, path.read_text().splitlines()) if e}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("a", type=Path)
+    ap.add_argument("b", type=Path)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args()
+    a, b = successes(args.a), successes(args.b)
+    try:
+        r = paired_comparison(a, b)
+    except ValueError as e:
+        sys.exit(f"error: {e}")
+    r = {"a": str(args.a), "b": str(args.b), "a_successes": sum(a.values()), "b_successes": sum(b.values()), **r}
+    print(f"{args.a}: {r['a_successes']}/{r['episodes']}   {args.b}: {r['b_successes']}/{r['episodes']}")
+    print(f"won by a only: {r['a_only']}, by b only: {r['b_only']}, by both: {r['both']}; "
+          f"exact McNemar p = {r['p_value']:.4f}")
+    if args.out:
+        args.out.write_text(json.dumps(r, indent=1))
+
+
+if __name__ == "__main__":
+    main()
