@@ -17,11 +17,12 @@ from pathlib import Path
 from dpkit.eval.stats import paired_comparison
 
 
-def successes(folder: Path) -> dict[int, bool]:
+def successes(folder: Path) -> dict[tuple[int, int], bool]:
+    """(episode index, episode seed) -> success: runs with another --seed share no key."""
     path = folder / "episodes.jsonl"
     if not path.is_file():
         sys.exit(f"error: {path} not found (give a policy folder of a dpkit eval run)")
-    return {int(e["episode"]): bool(e["success"]) for e in map(json.loads, path.read_text().splitlines()) if e}
+    return {(int(e["episode"]), int(e["seed"])): bool(e["success"]) for e in map(json.loads, path.read_text().splitlines()) if e}
 
 
 def main() -> None:

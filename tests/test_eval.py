@@ -106,3 +106,5 @@ def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnema
     assert abs(big["p_value"] - 0.003065) < 1e-5                            # 46 vs 21 discordant
     with pytest.raises(ValueError, match="not shared"):
         paired_comparison({0: True, 1: False}, {0: True, 2: False})
+    many = paired_comparison({i: i < 1500 for i in range(3000)}, {i: i >= 1500 for i in range(3000)})
+    assert many["p_value"] == 1.0                                          # 3000 discordant: no overflow

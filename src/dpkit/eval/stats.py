@@ -33,8 +33,8 @@ def latency_summary(samples_s) -> dict[str, float]:
             "max": float(a.max()), "n": int(a.size)}
 
 
-def paired_comparison(a: dict[int, bool], b: dict[int, bool]) -> dict:
-    """Two policies on the same seeded episodes (episode index -> success): the
+def paired_comparison(a: dict, b: dict) -> dict:
+    """Two policies on the same seeded episodes (episode key -> success): the
     discordant counts and the exact two-sided McNemar p-value.
 
     Only episodes one policy wins and the other loses carry information about which is
@@ -46,6 +46,6 @@ def paired_comparison(a: dict[int, bool], b: dict[int, bool]) -> dict:
     a_only = sum(1 for k in a if a[k] and not b[k])
     b_only = sum(1 for k in a if b[k] and not a[k])
     n = a_only + b_only
-    tail = sum(math.comb(n, i) for i in range(min(a_only, b_only) + 1)) / 2.0 ** n if n else 1.0
+    tail = sum(math.comb(n, i) for i in range(min(a_only, b_only) + 1)) / 2 ** n if n else 1.0     # exact ints: no overflow
     return {"episodes": len(a), "a_only": a_only, "b_only": b_only, "both": sum(1 for k in a if a[k] and b[k]),
             "p_value": min(1.0, 2.0 * tail)}
