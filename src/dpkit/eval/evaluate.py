@@ -30,7 +30,7 @@ from dpkit.envs.config import PushCubeConfig
 from dpkit.envs.vary import parse as parse_vary
 from dpkit.envs.generic import GymConfig
 from dpkit.eval.seeds import expand as seed_runs_of, seed_groups, stem as policy_stem
-from dpkit.eval.stats import latency_summary, wilson_interval
+from dpkit.eval.stats import latency_summary, read_episodes, wilson_interval
 from dpkit.policy.checkpoint import read_meta, resolve, size_mb
 from dpkit.record.recorder import episode_seed
 
@@ -358,18 +358,6 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
     return out
 
 
-def _read_jsonl(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            break                                  # a line cut by a crash: drop it and what follows
-    return out
-
-
 def evaluate(cfg: EvalConfig) -> dict:
     from tqdm import tqdm
 
@@ -401,7 +389,7 @@ def evaluate(cfg: EvalConfig) -> dict:
         pdir = out / entry.name
         pdir.mkdir(exist_ok=True)
         ep_path = pdir / "episodes.jsonl"
-        records = {r["episode"]: r for r in _read_jsonl(ep_path) if r["episode"] < cfg.episodes}
+        records = {r["episode"]: r for r in read_episodes(ep_path) if r["episode"] < cfg.episodes}
         ep_path.write_text("".join(json.dumps(r) + "\n" for r in records.values()))
         todo = [(g, eps) for g, eps in all_groups if any(i not in records for i, _ in eps)]
         bar = tqdm(total=cfg.episodes, initial=len(records), desc=f"eval {entry.name}", unit="ep",

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -12,17 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from dpkit.envs.config import PushCubeConfig  # noqa: E402
-
-
-def _records(path: Path) -> list[dict]:
-    out = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                out.append(json.loads(line))
-            except ValueError:
-                break
-    return out
+from dpkit.eval.stats import read_episodes  # noqa: E402
 
 
 def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:
@@ -60,7 +49,7 @@ def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) 
 def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Path]:
     out = Path(out)
     written = []
-    per = {name: _records(out / name / "episodes.jsonl") for name in names}
+    per = {name: read_episodes(out / name / "episodes.jsonl") for name in names}
     for name, records in per.items():
         fig, ax = plt.subplots(figsize=(4.2, 4.8))
         draw_trajectories(ax, records, env, name)

@@ -1,10 +1,27 @@
-"""Statistics for success rates and latencies."""
+"""Episode records, and statistics for success rates and latencies."""
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
+
+
+def read_episodes(path: Path) -> list[dict]:
+    """The records of an evaluation's ``episodes.jsonl`` (none if it is missing); a line
+    cut by a crash ends the list: it and whatever follows are dropped."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            break
+    return out
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
