@@ -3,6 +3,8 @@
 # holds the relative deltas, 'ee_target' the absolute targets. Same network, training and
 # evaluation episodes (seed 0, the episodes of Table 5.2 and 5.4) for both.
 #   dpkit experiment experiments/action-space.yaml --size small|full [--dry-run]
+# The relative policy trained for 30 000 steps (the run that meets issue 4's smooth-data goal)
+# is one `dpkit train` on this recipe's store: the command is in docs/policy.md.
 name: action-space
 sizes:
   small: {unet_dims: [32, 64, 128], demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2}
