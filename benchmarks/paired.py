@@ -39,7 +39,7 @@ def main() -> None:
     r = {"a": str(args.a), "b": str(args.b), "a_successes": sum(a.values()), "b_successes": sum(b.values()), **r}
     print(f"{args.a}: {r['a_successes']}/{r['episodes']}   {args.b}: {r['b_successes']}/{r['episodes']}")
     print(f"won by a only: {r['a_only']}, by b only: {r['b_only']}, by both: {r['both']}; "
-          f"exact McNemar p = {r['p_value']:.4f}")
+          f"exact McNemar p = {r['p_value']:.4g}")
     if args.out:
         args.out.write_text(json.dumps(r, indent=1))
 
