@@ -108,3 +108,41 @@ def test_paired_comparison_counts_discordant_episodes_and_gives_the_exact_mcnema
         paired_comparison({0: True, 1: False}, {0: True, 2: False})
     many = paired_comparison({i: i < 1500 for i in range(3000)}, {i: i >= 1500 for i in range(3000)})
     assert many["p_value"] == 1.0                                          # 3000 discordant: no overflow
+
+
+def _write_eval(folder, episodes, max_steps=None):
+    folder.mkdir(parents=True)
+    (folder / "episodes.jsonl").write_text("".join(json.dumps(e) + "\n" for e in episodes))
+    if max_steps is not None:
+        (folder.parent / "eval_config.yaml").write_text(f"env_overrides:\n  max_steps: {max_steps}\n")
+
+
+def test_pool_benchmark_counts_distinct_episodes_and_refuses_overlap(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("pool", Path(__file__).parents[1] / "benchmarks/pool.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def ep(i, seed, success, steps=240, dist=0.3, end_x=0.5):
+        return {"episode": i, "seed": seed, "success": success, "steps": steps, "final_dist": dist,
+                "start": [0.3, 0.0], "end": [end_x, 0.0]}
+
+    a = [ep(0, 10, True, 50, 0.01), ep(1, 11, False, 240, 0.04), ep(2, 12, False, 240, 0.30, 0.2)]
+    b = [ep(0, 20, True, 60, 0.01), ep(1, 21, False, 100, 0.10, 0.25), ep(2, 22, True, 70, 0.01)]
+    _write_eval(tmp_path / "ra" / "p", a)
+    _write_eval(tmp_path / "rb" / "p", b, max_steps=100)     # this run's limit: 100 steps
+    mod.main([str(tmp_path / "ra" / "p"), str(tmp_path / "rb" / "p"), "--out", str(tmp_path / "pool.json")])
+    r = json.loads((tmp_path / "pool.json").read_text())
+    assert (r["episodes"], r["successes"], r["failures"]) == (6, 3, 3)
+    assert r["ci95"] == pytest.approx(list(wilson_interval(3, 6)))
+    assert r["failures_ran_out_of_steps"] == 3        # 240 of 240 twice, 100 of 100 once
+    assert r["failures_within_5cm"] == pytest.approx(1 / 3)
+    assert r["failures_median_final_dist_m"] == pytest.approx(0.10)
+    assert r["failures_end_below_start_region"] == pytest.approx(2 / 3)    # x < 0.28: 0.2 and 0.25
+    _write_eval(tmp_path / "rc" / "p", a[:2])         # the first episodes of run a again
+    with pytest.raises(SystemExit, match="is in both"):
+        mod.main([str(tmp_path / "ra" / "p"), str(tmp_path / "rc" / "p")])
+    with pytest.raises(SystemExit, match="not found"):
+        mod.main([str(tmp_path / "missing")])
