@@ -1,10 +1,14 @@
 """predict_chunk latency and training throughput of the tiny and chi2023 presets.
 
-    python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--threads T] [--out benchmarks/results/latency.json]
+    python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--threads T] [--interleave]
+                                 [--out benchmarks/results/latency.json]
 
 For every preset (RGB observations, 96x96 images cropped to 84) and batch size (1,
 32), one run times: the observation encoder pass, one U-Net forward, and
-``predict_chunk`` at K = 100, 10, 2, 1 (DDIM). Medians of ``--runs`` repetitions.
+``predict_chunk`` at K = 100, 10, 2, 1 (DDIM). Medians of ``--runs`` repetitions;
+with ``--interleave`` the three are timed in alternating rounds for each K, so that a
+change of the machine's speed during the run (other jobs, clocks) does not fall on
+the chunk alone.
 The goal: chunk <= 1.2 x (encoder + K x U-Net forward), i.e. sampling adds at most
 20 % of overhead (scheduler, normalisation, tensor conversion) to the network
 work. Training throughput is samples/s of forward + backward + AdamW at batch 64.
@@ -40,6 +44,21 @@ def median_time(fn, runs: int, warmup: int = 2) -> float:
     return statistics.median(times)
 
 
+def median_times(fns: dict, runs: int, warmup: int = 1) -> dict[str, float]:
+    """Median seconds of several callables timed in interleaved rounds (each once per
+    round), so that a drift of the machine's speed hits all of them alike."""
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(runs):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t)
+    return {name: statistics.median(v) for name, v in times.items()}
+
+
 def build(name: str) -> DiffusionPolicy:
     cfg = from_dict(PolicyConfig, {**preset(name), "obs": ["rgb"]})
     norm = Normalizer({"ee_pos": {"min": [0.1, -0.5], "max": [0.8, 0.5]},
@@ -48,7 +67,7 @@ def build(name: str) -> DiffusionPolicy:
     return DiffusionPolicy(cfg, DiffusionModel(cfg, lowdim_dim=2, action_dim=2), norm)
 
 
-def bench_preset(name: str, runs: int, batches: list[int], ks: list[int]) -> dict:
+def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interleave: bool = False) -> dict:
     pol = build(name)
     model = pol.model
     out = {"preset": name, "parameters": pol.parameters,
@@ -63,13 +82,27 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int]) -> dic
             cond = model.encode(images, low)
             x = torch.randn(b, pol.horizon, pol.action_dim)
             t = torch.full((b,), 50)
-            enc = median_time(lambda: model.encode(*pol.prepare(obs)), runs)
-            unet = median_time(lambda: model.unet(x, t, cond), runs)
+            timers = {"encoder": lambda: model.encode(*pol.prepare(obs)), "unet": lambda: model.unet(x, t, cond)}
+            if interleave:
+                rows = {}
+                for k in ks:
+                    r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
+                    rows[k] = median_times({**timers, "chunk": lambda: pol.predict_chunk(obs, steps=k)}, r)
+                    rows[k]["runs"] = r
+                enc = statistics.median(rows[k]["encoder"] for k in ks)
+                unet = statistics.median(rows[k]["unet"] for k in ks)
+            else:
+                enc = median_time(timers["encoder"], runs)
+                unet = median_time(timers["unet"], runs)
         row = {"encoder_ms": 1000 * enc, "unet_forward_ms": 1000 * unet, "k": {}}
         for k in ks:
-            r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
-            chunk = median_time(lambda: pol.predict_chunk(obs, steps=k), r, warmup=1)
-            bound = enc + k * unet
+            if interleave:      # the bound from the encoder and U-Net times of the same rounds
+                r, chunk = rows[k]["runs"], rows[k]["chunk"]
+                bound = rows[k]["encoder"] + k * rows[k]["unet"]
+            else:
+                r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
+                chunk = median_time(lambda: pol.predict_chunk(obs, steps=k), r, warmup=1)
+                bound = enc + k * unet
             row["k"][str(k)] = {"chunk_ms": 1000 * chunk, "encoder_plus_k_unet_ms": 1000 * bound,
                                 "ratio": chunk / bound, "runs": r}
             print(f"{name:8} batch {b:2d} K={k:3d}: chunk {1000 * chunk:9.2f} ms, encoder+K*unet "
@@ -103,15 +136,19 @@ def main() -> None:
     ap.add_argument("--batches", default="1,32")
     ap.add_argument("--ks", default="100,10,2,1")
     ap.add_argument("--out", default="benchmarks/results/latency.json")
+    ap.add_argument("--interleave", action="store_true",
+                    help="time encoder, U-Net forward and chunk in alternating rounds for every K (the ratio's "
+                         "bound then comes from the same rounds as the chunk) instead of one after the other")
     ap.add_argument("--threads", type=int, default=0,
                     help="torch threads (0: all cores). On a loaded machine use 1: with more threads than free "
                          "cores, the many small ops of a sampling loop wait on each other")
     args = ap.parse_args()
     torch.set_num_threads(args.threads or os.cpu_count() or 1)
-    res = {"device": "cpu", "threads": torch.get_num_threads(), "torch": torch.__version__, "presets": []}
+    res = {"device": "cpu", "threads": torch.get_num_threads(), "torch": torch.__version__,
+           "interleave": args.interleave, "presets": []}
     for name in args.presets.split(","):
         res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],
-                                           [int(k) for k in args.ks.split(",")]))
+                                           [int(k) for k in args.ks.split(",")], args.interleave))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"wrote {args.out}")
