@@ -81,6 +81,37 @@ def test_repository_recipes_parse_at_both_sizes():
             assert "${" not in json.dumps(r.steps), (path, size)
 
 
+def test_every_repository_recipe_builds_at_both_sizes():
+    from pathlib import Path
+    for path in sorted((Path(__file__).resolve().parents[1] / "experiments").glob("*.yaml")):
+        if "sizes" not in (path.read_text()):
+            continue                      # a method config (distill-*.yaml), read by a step
+        for size in ("small", "full"):
+            log = Runner(ExperimentConfig(recipe=str(path), size=size, dry_run=True)).run()
+            outs = [s["output"] for s in log["steps"]]
+            assert len(outs) == len(set(outs)), (path, size)
+
+
+def test_two_steps_of_one_name_are_refused(tmp_path):
+    recipe = tmp_path / "dup.yaml"
+    recipe.write_text("sizes: {s: {}}\nsteps:\n  - train: {name: a, data: x}\n  - eval: {name: a, checkpoints: [a]}\n")
+    with pytest.raises(DpkitError, match="two steps are named 'a'"):
+        Runner(ExperimentConfig(recipe=str(recipe), size="s"))
+
+
+def test_rgb_table_recipe_distils_a_relative_action_rgb_teacher():
+    from pathlib import Path
+    recipe = Path(__file__).resolve().parents[1] / "experiments" / "table-5.4-rgb.yaml"
+    log = Runner(ExperimentConfig(recipe=str(recipe), size="small", dry_run=True)).run()
+    cfg = {s["name"]: s["config"] for s in log["steps"]}
+    assert cfg["smooth-rgb"].env.action_mode == "ee_rel" and "rgb" in cfg["smooth-rgb"].obs
+    assert tuple(cfg["teacher"].obs) == ("rgb",) and cfg["teacher"].policy.action_key == "action"
+    methods = {cfg[n].method for n in ("dest3-v", "dest3-pd", "consistency", "dest1", "dest2-c1", "dest2-c2")}
+    assert methods == {"progressive", "consistency", "temperature", "staged"}
+    assert all(cfg[n].teacher == str(cfg["teacher"].out) for n in ("dest3-v", "consistency", "dest2-c2"))
+    assert list(cfg["k-teacher"].steps) == [10, 2, 1] and cfg["k-teacher"].episodes == 500
+
+
 def test_action_space_recipe_trains_both_action_keys_on_one_relative_recording():
     from pathlib import Path
     recipe = Path(__file__).resolve().parents[1] / "experiments" / "action-space.yaml"

@@ -87,6 +87,13 @@ class Runner:
         self.name = doc.get("name", self.path.stem)
         self.out = Path(cfg.out or f"runs/{self.name}-{cfg.size}")
         self.outputs: dict[str, Path] = {}
+        seen: set[str] = set()
+        for item in self.steps:            # a step is referred to, and writes, by its name
+            name = self._parse(item)[1]
+            if name in seen:
+                raise DpkitError(f"recipe {self.path}: two steps are named '{name}' (names must be unique: "
+                                 "each names its output folder)")
+            seen.add(name)
 
     def ref(self, name: str) -> str:
         """An earlier step's output (``name``, ``name/sub``, ``name@K``) or a plain path."""
