@@ -87,13 +87,11 @@ class Runner:
         self.name = doc.get("name", self.path.stem)
         self.out = Path(cfg.out or f"runs/{self.name}-{cfg.size}")
         self.outputs: dict[str, Path] = {}
-        seen: set[str] = set()
-        for item in self.steps:            # a step is referred to, and writes, by its name
-            name = self._parse(item)[1]
-            if name in seen:
+        self.names = [self._parse(item)[1] for item in self.steps]    # a step is referred to, and writes, by its name
+        for name in self.names:
+            if self.names.count(name) > 1:
                 raise DpkitError(f"recipe {self.path}: two steps are named '{name}' (names must be unique: "
                                  "each names its output folder)")
-            seen.add(name)
 
     def ref(self, name: str) -> str:
         """An earlier step's output (``name``, ``name/sub``, ``name@K``) or a plain path."""
@@ -123,11 +121,10 @@ class Runner:
                                                               "steps": self.steps}, sort_keys=False))
         log = {"experiment": self.name, "size": self.cfg.size, "steps": []}
         if self.cfg.only or self.cfg.until:
-            names = [self._parse(item)[1] for item in self.steps]
             for flag, want in (("only", self.cfg.only), ("until", self.cfg.until)):
-                if want and want not in names:
+                if want and want not in self.names:
                     raise DpkitError(f"--{flag} {want}: no step of that name in {self.cfg.recipe} "
-                                     f"(steps: {', '.join(names)})")
+                                     f"(steps: {', '.join(self.names)})")
         for item in self.steps:
             kind, name, body = self._parse(item)
             if self.cfg.only and name != self.cfg.only:      # not run, but later steps may read its output
