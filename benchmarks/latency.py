@@ -75,6 +75,9 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
            "unet_parameters": sum(p.numel() for p in model.unet.parameters()), "batches": {}}
     rng = np.random.default_rng(0)
     for b in batches:
+        def runs_for(k: int, b: int = b) -> int:      # a K = 100 chunk of chi2023 at batch 32 takes ~15 s
+            return runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
+
         obs = {"ee_pos": rng.uniform(0.2, 0.6, (b, 2, 2)).astype(np.float32),
                "rgb": rng.integers(0, 255, (b, 2, 96, 96, 3), dtype=np.uint8)}
         with torch.no_grad():
@@ -86,9 +89,7 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
             if interleave:
                 rows = {}
                 for k in ks:
-                    r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
-                    rows[k] = median_times({**timers, "chunk": lambda: pol.predict_chunk(obs, steps=k)}, r)
-                    rows[k]["runs"] = r
+                    rows[k] = median_times({**timers, "chunk": lambda: pol.predict_chunk(obs, steps=k)}, runs_for(k))
                 enc = statistics.median(rows[k]["encoder"] for k in ks)
                 unet = statistics.median(rows[k]["unet"] for k in ks)
             else:
@@ -97,14 +98,12 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
         row = {"encoder_ms": 1000 * enc, "unet_forward_ms": 1000 * unet, "k": {}}
         for k in ks:
             if interleave:      # the bound from the encoder and U-Net times of the same rounds
-                r, chunk = rows[k]["runs"], rows[k]["chunk"]
-                bound = rows[k]["encoder"] + k * rows[k]["unet"]
+                chunk, bound = rows[k]["chunk"], rows[k]["encoder"] + k * rows[k]["unet"]
             else:
-                r = runs if (k < 100 or name == "tiny" or b == 1) else max(5, runs // 4)
-                chunk = median_time(lambda: pol.predict_chunk(obs, steps=k), r, warmup=1)
+                chunk = median_time(lambda: pol.predict_chunk(obs, steps=k), runs_for(k), warmup=1)
                 bound = enc + k * unet
             row["k"][str(k)] = {"chunk_ms": 1000 * chunk, "encoder_plus_k_unet_ms": 1000 * bound,
-                                "ratio": chunk / bound, "runs": r}
+                                "ratio": chunk / bound, "runs": runs_for(k)}
             print(f"{name:8} batch {b:2d} K={k:3d}: chunk {1000 * chunk:9.2f} ms, encoder+K*unet "
                   f"{1000 * bound:9.2f} ms, ratio {chunk / bound:.3f}", flush=True)
         out["batches"][str(b)] = row
