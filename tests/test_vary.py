@@ -251,3 +251,24 @@ def test_generalisation_recipes_check_at_every_size(recipe, sizes, capsys):
         trains = [s["config"] for s in log["steps"] if s["kind"] == "train"]
         assert trains and all(list(t.seeds) == [0, 1, 2] for t in trains)
         assert any(s["config"].vary for s in log["steps"] if s["kind"] == "eval")
+
+
+def test_vary_frames_script_shows_the_same_start_under_another_appearance(tmp_path):
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("vary_frames", Path(__file__).parents[1] / "scripts/vary_frames.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    seeds = [7, 8]
+    plain, shifted, lit = (mod.first_frames(v, seeds) for v in ((), ("colour-shift",), ("lighting",)))
+    for (rgb, seg), (rgb_c, seg_c), (rgb_l, seg_l) in zip(plain, shifted, lit):
+        assert rgb.shape == (96, 96, 3) and not np.array_equal(rgb, rgb_c) and not np.array_equal(rgb, rgb_l)
+        np.testing.assert_array_equal(seg, seg_l)      # light never changes a segmentation pixel
+        assert not np.array_equal(seg, seg_c)          # a new cube/table colour does
+    out = tmp_path / "frames.png"
+    import sys
+    argv, sys.argv = sys.argv, ["vary_frames.py", "--episodes", "1", "--sets", "none,lighting", "--out", str(out)]
+    try:
+        mod.main()
+    finally:
+        sys.argv = argv
+    assert out.stat().st_size > 1000
