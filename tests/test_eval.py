@@ -146,3 +146,35 @@ def test_pool_benchmark_counts_distinct_episodes_and_refuses_overlap(tmp_path):
         mod.main([str(tmp_path / "ra" / "p"), str(tmp_path / "rc" / "p")])
     with pytest.raises(SystemExit, match="not found"):
         mod.main([str(tmp_path / "missing")])
+
+
+def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("shift", Path(__file__).parents[1] / "benchmarks/shift.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def eps(wins):
+        return [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate(wins)]
+
+    _write_eval(tmp_path / "plain" / "rgb-k10", eps([1, 1, 1, 1, 0, 0]))
+    _write_eval(tmp_path / "plain" / "seg-k10", eps([1, 1, 1, 0, 0, 0]))
+    _write_eval(tmp_path / "colour" / "rgb-k10", eps([0, 0, 0, 0, 0, 1]))    # lost 4, won 1
+    _write_eval(tmp_path / "colour" / "seg-k10", eps([1, 1, 1, 0, 0, 0]))
+    mod.main([str(tmp_path / "plain"), str(tmp_path / "colour"), "--out", str(tmp_path / "s.json")])
+    r = json.loads((tmp_path / "s.json").read_text())
+    rgb = r["policies"]["rgb-k10"]
+    assert rgb["plain"]["successes"] == 4 and "vs_reference" not in rgb["plain"]
+    assert rgb["colour"]["ci95"] == pytest.approx(list(wilson_interval(1, 6)))
+    v = rgb["colour"]["vs_reference"]
+    assert (v["a_only"], v["b_only"], v["both"]) == (4, 1, 0)
+    assert v["p_value"] == pytest.approx(2 * 6 / 32)          # 2 * P(X <= 1), X ~ Bin(5, 1/2)
+    assert r["policies"]["seg-k10"]["colour"]["vs_reference"]["p_value"] == 1.0
+    assert r["between_policies"]["colour: rgb-k10 vs seg-k10"]["b_only"] == 3
+    _write_eval(tmp_path / "other" / "rgb-k10", [{"episode": 0, "seed": 999, "success": True}])
+    with pytest.raises(SystemExit, match="differ in their episodes"):
+        mod.main([str(tmp_path / "plain"), str(tmp_path / "other")])
+    with pytest.raises(SystemExit, match="not a folder"):
+        mod.main([str(tmp_path / "plain"), str(tmp_path / "missing")])
