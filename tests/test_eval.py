@@ -49,6 +49,8 @@ def test_interrupted_evaluation_resumes(tiny_policy, tmp_path):
     assert again["policies"][0]["episodes"] == 4
     with pytest.raises(Exception, match="episodes=4"):
         _eval(tiny_policy, out, workers=1, episodes=6)
+    with pytest.raises(Exception, match="env_overrides="):       # another env: not the same episodes
+        _eval(tiny_policy, out, workers=1, env_overrides={"seg_colors": "class"})
 
 
 def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path, monkeypatch):

@@ -272,3 +272,23 @@ def test_vary_frames_script_shows_the_same_start_under_another_appearance(tmp_pa
     finally:
         sys.argv = argv
     assert out.stat().st_size > 1000
+
+
+def test_class_seg_colours_ignore_the_drawn_appearance():
+    def first(**kw):
+        env = PushCubeEnv(PushCubeConfig(obs=("state", "rgb", "seg"), **kw))
+        try:
+            obs, _ = env.reset(seed=11)
+            return obs["rgb"], obs["seg"]
+        finally:
+            env.close()
+
+    rgb, seg = first()
+    rgb_o, seg_o = first(vary=("colour-shift", "lighting"))
+    rgb_c, seg_c = first(vary=("colour-shift", "lighting"), seg_colors="class")
+    assert not np.array_equal(seg, seg_o)                  # object colours follow the drawn colours
+    np.testing.assert_array_equal(seg, seg_c)              # class colours: the plain task's image
+    np.testing.assert_array_equal(rgb_o, rgb_c)            # RGB is the same either way
+    assert not np.array_equal(rgb, rgb_c)
+    with pytest.raises(DpkitError, match="unknown seg_colors 'labels'"):
+        PushCubeConfig(seg_colors="labels").validate()

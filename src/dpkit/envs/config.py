@@ -11,6 +11,7 @@ OBS_MODES = ("state", "rgb", "seg", "wrist")
 ACTION_MODES = ("ee_abs", "ee_rel", "joints")
 LATENCY_MODES = ("none", "measured", "fixed")
 IMAGE_KEYS = ("rgb", "seg", "wrist")
+SEG_COLORS = ("object", "class")
 
 
 @dataclass
@@ -64,6 +65,11 @@ class PushCubeConfig:
     distractor_xy: tuple[float, float] = (0.55, 0.30)
     distractor_size: float = 0.04
     distractor_color: tuple[float, float, float] = (0.15, 0.35, 0.9)
+    # Segmentation colours: "object" draws each object in its own colour (SPEC §2, so a
+    # varied cube colour is also the cube's segmentation colour); "class" draws each
+    # object in its default-task colour whatever the episode's appearance, as a
+    # segmentation model that labels object classes would (docs/generalisation.md).
+    seg_colors: str = "object"
     # Per-episode variations drawn from the episode seed (dpkit.envs.vary, docs/generalisation.md).
     vary: tuple[str, ...] = ()
 
@@ -88,6 +94,8 @@ class PushCubeConfig:
             raise DpkitError("cube_size, cube_mass, light_intensity and distractor_size must be positive")
         if self.light_direction is not None and not any(self.light_direction):
             raise DpkitError("light_direction must not be zero")
+        if self.seg_colors not in SEG_COLORS:
+            raise DpkitError(f"unknown seg_colors '{self.seg_colors}' (known: {', '.join(SEG_COLORS)})")
         parse_vary(self.vary)
         for name in ("start_x", "start_y", "workspace_x", "workspace_y"):
             lo, hi = getattr(self, name)

@@ -61,10 +61,12 @@ class Cameras:
         self.view = c.computeViewMatrix(list(cfg.camera_eye), list(cfg.camera_target), [0, 0, 1])
         self.proj = c.computeProjectionMatrixFOV(cfg.camera_fov, 1.0, 0.05, 4.0)
         self.wrist_proj = c.computeProjectionMatrixFOV(75.0, 1.0, 0.01, 2.0)
-        # Segmentation colours keep each object's primary colour (SPEC §2).
+        # Segmentation colours keep each object's primary colour (SPEC §2): the episode's
+        # own colours, or with seg_colors="class" the default task's, whatever was drawn.
         lut = {-1: BACKGROUND_SEG_COLOR, robot_uid: ROBOT_SEG_COLOR}
-        for name, color in (("table", cfg.table_color), ("cube", cfg.cube_color),
-                            ("target", cfg.target_color), ("distractor", cfg.distractor_color)):
+        src = PushCubeConfig() if cfg.seg_colors == "class" else cfg
+        for name, color in (("table", src.table_color), ("cube", src.cube_color),
+                            ("target", src.target_color), ("distractor", src.distractor_color)):
             if name in bodies:
                 lut[bodies[name]] = tuple(int(round(255 * v)) for v in color)
         size = max(lut) + 2

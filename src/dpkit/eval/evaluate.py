@@ -368,7 +368,9 @@ def evaluate(cfg: EvalConfig) -> dict:
     if saved.exists():
         old = load_recipe(saved)
         old.setdefault("vary", [])
-        for key in ("episodes", "seed", "group", "vary"):
+        old.setdefault("env_overrides", {})
+        old.setdefault("variant", "checkpoint")
+        for key in ("episodes", "seed", "group", "vary", "variant", "env_overrides"):     # or the episodes would mix
             if old.get(key) != getattr(cfg, key):
                 raise DpkitError(f"{out} holds an evaluation with {key}={old.get(key)} (now {getattr(cfg, key)}); "
                                  f"use another --out")
