@@ -34,5 +34,9 @@ steps:
            episodes: "${episodes}", workers: "${workers}", vary: [colour-shift]}
   - eval: {name: eval-lighting, checkpoints: [rgb, seg, rgb-varied, seg-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}", vary: [lighting]}
-  - report: {name: report, results: [eval-plain, eval-colour, eval-lighting],
+  # The plain segmentation policy again under the colour shift, its images drawn with class
+  # colours (env seg_colors: class): every object in its default-task colour, whatever was drawn.
+  - eval: {name: eval-colour-seg-class, checkpoints: [seg], steps: [10], seed: 1,
+           episodes: "${episodes}", workers: "${workers}", vary: [colour-shift], env_overrides: {seg_colors: class}}
+  - report: {name: report, results: [eval-plain, eval-colour, eval-lighting, eval-colour-seg-class],
              title: "RGB vs segmentation under colour and lighting shifts (K = 10, 1 training seed)"}
