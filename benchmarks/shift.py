@@ -80,13 +80,13 @@ def markdown(r: dict) -> str:
             cell = f"{100 * x['success_rate']:.1f} % [{100 * x['ci95'][0]:.1f}, {100 * x['ci95'][1]:.1f}]"
             if "vs_reference" in x:
                 v = x["vs_reference"]
-                cell += f" ({v['a_only']} lost / {v['b_only']} won, p = {v['p_value']:.2g})"
+                cell += f" (−{v['a_only']} / +{v['b_only']} episodes, p = {v['p_value']:.2g})"
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("")
     for key, v in r["between_policies"].items():
         a, b = key.split(": ", 1)[1].split(" vs ")
-        lines.append(f"- {key}: {v['a_only']} episodes only {a}, {v['b_only']} only {b}, p = {v['p_value']:.2g}")
+        lines.append(f"- {key}: won only by {a} {v['a_only']}, only by {b} {v['b_only']}, p = {v['p_value']:.2g}")
     return "\n".join(lines)
 
 
