@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from dpkit.eval.stats import paired_comparison, read_episodes
+from dpkit.eval.stats import episode_successes, paired_comparison
 
 
 def successes(folder: Path) -> dict[tuple[int, int], bool]:
@@ -22,7 +22,7 @@ def successes(folder: Path) -> dict[tuple[int, int], bool]:
     path = folder / "episodes.jsonl"
     if not path.is_file():
         sys.exit(f"error: {path} not found (give a policy folder of a dpkit eval run)")
-    return {(int(e["episode"]), int(e["seed"])): bool(e["success"]) for e in read_episodes(path)}
+    return episode_successes(path)
 
 
 def main() -> None:

@@ -20,7 +20,7 @@ import json
 import sys
 from pathlib import Path
 
-from dpkit.eval.stats import paired_comparison, read_episodes, wilson_interval
+from dpkit.eval.stats import episode_successes, paired_comparison, wilson_interval
 
 
 def policies(run: Path) -> dict[str, dict[tuple[int, int], bool]]:
@@ -29,8 +29,7 @@ def policies(run: Path) -> dict[str, dict[tuple[int, int], bool]]:
         sys.exit(f"error: {run} is not a folder (give the output folder of a dpkit eval run)")
     out = {}
     for folder in sorted(p for p in run.iterdir() if (p / "episodes.jsonl").is_file()):
-        out[folder.name] = {(int(e["episode"]), int(e["seed"])): bool(e["success"])
-                            for e in read_episodes(folder / "episodes.jsonl")}
+        out[folder.name] = episode_successes(folder / "episodes.jsonl")
     if not out:
         sys.exit(f"error: {run} holds no policy folder with episodes.jsonl")
     return out
@@ -84,9 +83,11 @@ def markdown(r: dict) -> str:
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("")
-    for key, v in r["between_policies"].items():
-        a, b = key.split(": ", 1)[1].split(" vs ")
-        lines.append(f"- {key}: won only by {a} {v['a_only']}, only by {b} {v['b_only']}, p = {v['p_value']:.2g}")
+    for c in conds:
+        for a, b in itertools.combinations(r["policies"], 2):
+            key = f"{c}: {a} vs {b}"
+            v = r["between_policies"][key]
+            lines.append(f"- {key}: won only by {a} {v['a_only']}, only by {b} {v['b_only']}, p = {v['p_value']:.2g}")
     return "\n".join(lines)
 
 

@@ -36,13 +36,13 @@ def first_frames(vary: tuple[str, ...], seeds: list[int]):
         env.close()
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="none,colour-shift,lighting")
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("docs/figures/vary-frames.png"))
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     sets = [s.strip() for s in args.sets.split(",") if s.strip()]
     seeds = [episode_seed(args.seed, i) for i in range(args.episodes)]
     fig, axes = plt.subplots(len(sets), 2 * args.episodes, squeeze=False,

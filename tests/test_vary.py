@@ -265,12 +265,7 @@ def test_vary_frames_script_shows_the_same_start_under_another_appearance(tmp_pa
         np.testing.assert_array_equal(seg, seg_l)      # light never changes a segmentation pixel
         assert not np.array_equal(seg, seg_c)          # a new cube/table colour does
     out = tmp_path / "frames.png"
-    import sys
-    argv, sys.argv = sys.argv, ["vary_frames.py", "--episodes", "1", "--sets", "none,lighting", "--out", str(out)]
-    try:
-        mod.main()
-    finally:
-        sys.argv = argv
+    mod.main(["--episodes", "1", "--sets", "none,lighting", "--out", str(out)])
     assert out.stat().st_size > 1000
 
 

@@ -24,6 +24,12 @@ def read_episodes(path: Path) -> list[dict]:
     return out
 
 
+def episode_successes(path: Path) -> dict[tuple[int, int], bool]:
+    """(episode index, episode seed) -> success of an ``episodes.jsonl``: the key of
+    paired comparisons, so evaluations with another ``--seed`` share no episode."""
+    return {(int(e["episode"]), int(e["seed"])): bool(e["success"]) for e in read_episodes(path)}
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     """Wilson score interval for a binomial proportion (95 % by default).
 
