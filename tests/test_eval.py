@@ -150,6 +150,28 @@ def test_pool_benchmark_counts_distinct_episodes_and_refuses_overlap(tmp_path):
         mod.main([str(tmp_path / "missing")])
 
 
+def test_paired_benchmark_compares_shared_episodes_only_when_asked(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("paired", Path(__file__).parents[1] / "benchmarks/paired.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    long = [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate([1, 1, 1, 0, 1, 1])]
+    short = [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate([0, 1, 0, 0])]
+    _write_eval(tmp_path / "a" / "p", long)
+    _write_eval(tmp_path / "b" / "p", short)
+    with pytest.raises(SystemExit, match="differ in their episodes"):
+        mod.main([str(tmp_path / "a" / "p"), str(tmp_path / "b" / "p")])
+    mod.main([str(tmp_path / "a" / "p"), str(tmp_path / "b" / "p"), "--shared", "--out", str(tmp_path / "r.json")])
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert (r["episodes"], r["a_successes"], r["b_successes"]) == (4, 3, 1)    # the 5th and 6th left out
+    assert (r["a_only"], r["b_only"], r["both"]) == (2, 0, 1) and r["left_out"] == {"a": 2, "b": 0}
+    _write_eval(tmp_path / "c" / "p", [{"episode": 0, "seed": 999, "success": True}])
+    with pytest.raises(SystemExit, match="share no episode"):
+        mod.main([str(tmp_path / "a" / "p"), str(tmp_path / "c" / "p"), "--shared"])
+
+
 def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
     import importlib.util
     from pathlib import Path
