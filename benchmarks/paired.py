@@ -36,7 +36,6 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     a, b = successes(args.a), successes(args.b)
-    left_out = {"a": 0, "b": 0}
     if args.shared:
         keys = set(a) & set(b)
         if not keys:
