@@ -17,6 +17,18 @@ def env():
     e.close()
 
 
+def load_repo_script(relpath):
+    """Import a benchmark or script of the repo (``benchmarks/pool.py``) as a module:
+    they are files, not a package, so a test loads them by path."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).parents[1] / relpath
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def run_cli(argv, capsys):
     """Run ``dpkit argv``; return (exit code, stdout, stderr)."""
     from dpkit.cli.main import main

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import load_repo_script, run_cli
 from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
 from dpkit.adapt.criticality import CriticalityEstimator
 from dpkit.data.store import EpisodeStore
@@ -73,11 +73,7 @@ def test_adapt_cli_and_eval_log_every_call(tiny_policy, tmp_path, capsys):
 
 
 def test_adaptive_benchmark_splits_by_start_box(tmp_path, capsys):
-    import importlib.util
-    from pathlib import Path
-    spec = importlib.util.spec_from_file_location("adaptive_bench", Path(__file__).parents[1] / "benchmarks/adaptive.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_repo_script("benchmarks/adaptive.py")
     folder = tmp_path / "ev" / "ad"
     folder.mkdir(parents=True)
     eps = [  # two in the box (one success), two outside (both successes)

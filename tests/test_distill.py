@@ -7,6 +7,7 @@ import pytest
 import torch
 from diffusers import DDIMScheduler
 
+from conftest import load_repo_script
 from dpkit.config import from_dict
 from dpkit.distill.config import DistillConfig
 from dpkit.distill.consistency import ConsistencyPolicy, consistency_distill
@@ -200,13 +201,9 @@ def test_run_stage_ema_and_cosine_shrink_the_last_moves(ema, schedule):
 
 
 def test_open_loop_benchmark_is_deterministic(tiny_policy, tmp_path):
-    import importlib.util
     import json
-    from pathlib import Path
 
-    spec = importlib.util.spec_from_file_location("open_loop", Path(__file__).parents[1] / "benchmarks/open_loop.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_repo_script("benchmarks/open_loop.py")
     for name in ("a", "b"):
         mod.main([f"{tiny_policy}@2,1", "--windows", "8", "--out", str(tmp_path / f"{name}.json")])
     a, b = (json.loads((tmp_path / f"{n}.json").read_text())["rows"] for n in ("a", "b"))

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from conftest import run_cli
+from conftest import load_repo_script, run_cli
 from dpkit.eval.evaluate import EvalConfig, evaluate
 from dpkit.eval.stats import paired_comparison, wilson_interval
 
@@ -120,12 +120,7 @@ def _write_eval(folder, episodes, max_steps=None):
 
 
 def test_pool_benchmark_counts_distinct_episodes_and_refuses_overlap(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("pool", Path(__file__).parents[1] / "benchmarks/pool.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_repo_script("benchmarks/pool.py")
 
     def ep(i, seed, success, steps=240, dist=0.3, end_x=0.5):
         return {"episode": i, "seed": seed, "success": success, "steps": steps, "final_dist": dist,
@@ -151,12 +146,7 @@ def test_pool_benchmark_counts_distinct_episodes_and_refuses_overlap(tmp_path):
 
 
 def test_paired_benchmark_compares_shared_episodes_only_when_asked(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("paired", Path(__file__).parents[1] / "benchmarks/paired.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_repo_script("benchmarks/paired.py")
     long = [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate([1, 1, 1, 0, 1, 1])]
     short = [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate([0, 1, 0, 0])]
     _write_eval(tmp_path / "a" / "p", long)
@@ -173,12 +163,7 @@ def test_paired_benchmark_compares_shared_episodes_only_when_asked(tmp_path):
 
 
 def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("shift", Path(__file__).parents[1] / "benchmarks/shift.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_repo_script("benchmarks/shift.py")
 
     def eps(wins):
         return [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate(wins)]

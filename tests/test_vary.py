@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import SMALL_POLICY, run_cli
+from conftest import SMALL_POLICY, load_repo_script, run_cli
 from dpkit.config import DpkitError
 from dpkit.data.store import EpisodeStore
 from dpkit.envs import PushCubeConfig
@@ -254,10 +254,7 @@ def test_generalisation_recipes_check_at_every_size(recipe, sizes, capsys):
 
 
 def test_vary_frames_script_shows_the_same_start_under_another_appearance(tmp_path):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location("vary_frames", Path(__file__).parents[1] / "scripts/vary_frames.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_repo_script("scripts/vary_frames.py")
     seeds = [7, 8]
     plain, shifted, lit = (mod.first_frames(v, seeds) for v in ((), ("colour-shift",), ("lighting",)))
     for (rgb, seg), (rgb_c, seg_c), (rgb_l, seg_l) in zip(plain, shifted, lit):
