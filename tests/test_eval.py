@@ -162,6 +162,43 @@ def test_paired_benchmark_compares_shared_episodes_only_when_asked(tmp_path):
         mod.main([str(tmp_path / "a" / "p"), str(tmp_path / "c" / "p"), "--shared"])
 
 
+def test_distill_table_checks_goals_against_the_teacher_on_the_same_episodes(tmp_path):
+    mod = load_repo_script("benchmarks/distill_table.py")
+
+    def write(name, steps, wins, distillation=None, seed0=100):
+        eps = [{"episode": i, "seed": seed0 + i, "success": bool(w)} for i, w in enumerate(wins)]
+        _write_eval(tmp_path / "run" / name, eps)
+        n, k = len(wins), sum(wins)
+        summary = {"name": name, "steps": steps, "episodes": n, "successes": k, "success_rate": k / n,
+                   "ci95": list(wilson_interval(k, n)), "latency_ms": {"median": 20.0},
+                   "latency_batch1_ms": {"median": 5.0}, "distillation": distillation}
+        (tmp_path / "run" / name / "summary.json").write_text(json.dumps(summary))
+        return str(tmp_path / "run" / name)
+
+    teacher = write("teacher-K10", 10, [1] * 8 + [0] * 2)                       # 80 %
+    k2 = write("student-K2", 2, [1] * 7 + [0] * 3,                              # 70 % = 87.5 % of it
+               {"method": "progressive", "seconds": 50.0, "teacher_train_seconds": 200.0})
+    k1 = write("student-K1", 1, [0] + [1] * 7 + [0, 1],                         # 80 %: one lost, one won
+               {"method": "progressive", "seconds": 60.0, "teacher_train_seconds": 200.0})
+    raw = write("teacher-K1", 1, [0] * 10)
+    r = mod.main([teacher, k2, k1, raw, "--out", str(tmp_path / "t.json")])
+    assert r == json.loads((tmp_path / "t.json").read_text())
+    rows = {row["name"]: row for row in r["rows"]}
+    assert rows["student-K2"]["of_reference"] == pytest.approx(0.875) and rows["student-K2"]["goal_met"] is False
+    assert rows["student-K1"]["goal_met"] is True and rows["student-K1"]["goal"] == 0.90
+    assert (rows["student-K1"]["won_by_row_only"], rows["student-K1"]["won_by_reference_only"]) == (1, 1)
+    assert rows["student-K2"]["distill_share_of_teacher_training"] == pytest.approx(0.25)
+    assert "goal" not in rows["teacher-K1"]                                     # undistilled: no goal
+    assert rows["teacher-K1"]["won_by_reference_only"] == 8
+    r = mod.main([teacher, k2, "--goal", "2=0.85"])
+    assert r["rows"][1]["goal_met"] is True
+    with pytest.raises(SystemExit, match="want K=FRACTION"):
+        mod.main([teacher, k2, "--goal", "2:0.9"])
+    other = write("other-seed", 2, [1] * 10, seed0=500)                        # other episodes
+    with pytest.raises(SystemExit, match="same --episodes and --seed"):
+        mod.main([teacher, other])
+
+
 def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
     mod = load_repo_script("benchmarks/shift.py")
 
