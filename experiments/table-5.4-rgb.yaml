@@ -1,15 +1,17 @@
 # Issue 6's second acceptance: Table 5.4 for the tiny RGB policy -- the teacher at K = 10, 2, 1
 # and every distillation method at 2 and 1 steps, on 500 seeded episodes.
-# The teacher acts with relative EE actions (the 'action' key of an ee_rel recording): on the
-# same RGB data they lift the tiny RGB policy from 39.0 % to 55.0 % at 5000 steps (docs/policy.md).
+# The teacher acts with relative EE actions (the 'action' key of an ee_rel recording) and trains
+# 30 000 steps: that lifts the tiny RGB policy to 80.5 % (docs/policy.md, "Six times the training").
 #   dpkit experiment experiments/table-5.4-rgb.yaml --size small     # 2-core CPU: a long day (below)
 #   dpkit experiment experiments/table-5.4-rgb.yaml --size full      # a GPU: the seed's sizes
-# Costs measured here (2 cores): recording 199 RGB demos ~7 min at 2 workers, the teacher
-# 15 000 steps ~1 h 45 min at 2 threads alone, a progressive RGB chain at 1000 iterations per
-# stage ~1 h, 200 RGB episodes ~9 min at 2 workers.
+# Costs measured here (2 cores, alone): recording 199 RGB demos ~7 min at 2 workers, the teacher
+# 30 000 steps 1 h 52 min at 2 threads, a progressive RGB chain at 1000 iterations per stage
+# 22 min, 500 RGB episodes 4.5-8 min at 2 workers. The progressive rows of docs/distillation.md
+# ("With the 78 % teacher") were made by the equivalent direct commands given there, on a store
+# recorded with the same expert and seed (runs/gcs/plain.zarr, which also holds segmentation).
 name: table-5.4-rgb
 sizes:
-  small: {demos: 199, preset: tiny, train_steps: 15000, episodes: 500, workers: 2,
+  small: {demos: 199, preset: tiny, train_steps: 30000, episodes: 500, workers: 2,
           pd_steps: 1000, cd_steps: 4000, epochs_scale: 0.047}
   full:  {demos: 199, preset: chi2023, train_steps: 200000, episodes: 1000, workers: 8,
           pd_steps: 0, cd_steps: 0, epochs_scale: 1.0}
