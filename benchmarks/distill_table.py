@@ -61,8 +61,7 @@ def main(argv: list[str] | None = None) -> dict:
     ref_summary, ref_eps = read_row(args.reference)
     ref_rate = ref_summary["success_rate"]
     rows = []
-    for folder in [args.reference, *args.rows]:
-        s, eps = read_row(folder)
+    for folder, (s, eps) in [(args.reference, (ref_summary, ref_eps)), *((f, read_row(f)) for f in args.rows)]:
         try:
             pair = paired_comparison(eps, ref_eps)
         except ValueError as e:
