@@ -199,6 +199,50 @@ def test_distill_table_checks_goals_against_the_teacher_on_the_same_episodes(tmp
         mod.main([teacher, other])
 
 
+def test_seeds_shift_joins_a_one_seed_run_with_later_seeds(tmp_path):
+    shift = load_repo_script("benchmarks/shift.py")
+    mod = load_repo_script("benchmarks/seeds_shift.py")
+
+    def eps(wins):
+        return [{"episode": i, "seed": 100 + i, "success": w} for i, w in enumerate(wins)]
+
+    # seed 0: an earlier run whose names carry no seed token (and a one-seed extra policy)
+    _write_eval(tmp_path / "a" / "plain" / "rgb-k10", eps([1, 1, 1, 1, 0, 0]))
+    _write_eval(tmp_path / "a" / "plain" / "seg-k10", eps([1, 1, 1, 0, 0, 0]))
+    _write_eval(tmp_path / "a" / "plain" / "rgb-varied-k10", eps([1, 0, 0, 0, 0, 0]))
+    _write_eval(tmp_path / "a" / "light" / "rgb-k10", eps([1, 0, 0, 0, 0, 0]))     # lost 3
+    _write_eval(tmp_path / "a" / "light" / "seg-k10", eps([1, 1, 1, 0, 0, 0]))
+    _write_eval(tmp_path / "a" / "light" / "rgb-varied-k10", eps([1, 0, 0, 0, 0, 0]))
+    for s, (rp, rl, sp, sl) in {1: ([1, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1], [1, 1, 1, 1, 0, 0], [1, 1, 1, 1, 0, 0]),
+                                2: ([1, 1, 1, 1, 1, 0], [1, 1, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0])}.items():
+        _write_eval(tmp_path / "b" / "plain" / f"rgb-seed-{s}-k10", eps(rp))
+        _write_eval(tmp_path / "b" / "light" / f"rgb-seed-{s}-k10", eps(rl))
+        _write_eval(tmp_path / "b" / "plain" / f"seg-seed-{s}-k10", eps(sp))
+        _write_eval(tmp_path / "b" / "light" / f"seg-seed-{s}-k10", eps(sl))
+    for run in "ab":
+        shift.main([str(tmp_path / run / "plain"), str(tmp_path / run / "light"), "--out", str(tmp_path / f"{run}.json")])
+    a, b = str(tmp_path / "a.json"), str(tmp_path / "b.json")
+    with pytest.raises(SystemExit, match="no seed-<s> token"):
+        mod.main([a, b])
+    r = mod.main([f"{a}:seed-0", b, "--out", str(tmp_path / "s.json")])
+    assert json.loads((tmp_path / "s.json").read_text()) == json.loads(json.dumps(r))
+    assert set(r["groups"]) == {"rgb-k10", "seg-k10"} and r["one_seed_only"] == ["rgb-varied-k10"]
+    rgb = r["groups"]["rgb-k10"]
+    assert rgb["seeds"] == [0, 1, 2]
+    assert [p["successes"] for p in rgb["light"]["per_seed"]] == [1, 1, 2]
+    assert rgb["plain"]["success_mean"] == pytest.approx((4 + 2 + 5) / 18)
+    assert rgb["plain"]["successes"] == 11 and rgb["plain"]["episodes"] == 18
+    # drop from plain pooled over seeds: seed 0 lost 3, seed 1 lost 2 won 1, seed 2 lost 3
+    assert rgb["light"]["vs_reference_pooled"] == {"lost": 8, "won": 1, "p_value": pytest.approx(2 * 10 / 512)}
+    d = r["between_groups"]["light: seg-k10 - rgb-k10"]
+    assert d["difference_per_seed"] == pytest.approx([2 / 6, 3 / 6, 0.0])
+    assert (d["rgb-k10_only"], d["seg-k10_only"]) == (0 + 1 + 0, 2 + 4 + 0)      # seeds 0, 1, 2
+    with pytest.raises(SystemExit, match="appears twice"):
+        mod.main([f"{a}:seed-1", b])
+    with pytest.raises(SystemExit, match="not a file"):
+        mod.main([str(tmp_path / "missing.json"), b])
+
+
 def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
     mod = load_repo_script("benchmarks/shift.py")
 

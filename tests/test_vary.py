@@ -240,6 +240,7 @@ def test_seed_spread_in_summary_and_report(tmp_path):
 
 # ------------------------------------------------------------------ recipes
 @pytest.mark.parametrize("recipe, sizes", [("gen-colour-shift.yaml", ("small", "full")),
+                                           ("gen-colour-shift-3seed.yaml", ("small", "full")),
                                            ("gen-cube-size.yaml", ("small", "full", "state"))])
 def test_generalisation_recipes_check_at_every_size(recipe, sizes, capsys):
     from dpkit.experiment import ExperimentConfig, Runner

@@ -68,7 +68,12 @@ def paired_comparison(a: dict, b: dict) -> dict:
         raise ValueError(f"the evaluations differ in their episodes ({len(set(a) ^ set(b))} not shared)")
     a_only = sum(1 for k in a if a[k] and not b[k])
     b_only = sum(1 for k in a if b[k] and not a[k])
+    return {"episodes": len(a), "a_only": a_only, "b_only": b_only, "both": sum(1 for k in a if a[k] and b[k]),
+            "p_value": mcnemar_p(a_only, b_only)}
+
+
+def mcnemar_p(a_only: int, b_only: int) -> float:
+    """Exact two-sided McNemar p-value of the discordant counts of a paired comparison."""
     n = a_only + b_only
     tail = sum(math.comb(n, i) for i in range(min(a_only, b_only) + 1)) / 2 ** n if n else 1.0     # exact ints: no overflow
-    return {"episodes": len(a), "a_only": a_only, "b_only": b_only, "both": sum(1 for k in a if a[k] and b[k]),
-            "p_value": min(1.0, 2.0 * tail)}
+    return min(1.0, 2.0 * tail)
