@@ -181,6 +181,10 @@ def test_train_seeds_one_run_each_and_eval_groups_them(tmp_path, capsys):
         assert (run / "policy" / "policy.json").is_file()
         assert f"seed: {s}" in (run / "train_config.yaml").read_text()
     assert "trained 2 seeds" in text
+    from dpkit.provenance import versions            # every result keeps the install it was made with
+    assert versions()["numpy"] == np.__version__
+    assert EpisodeStore.open(store).attrs["recordings"][0]["versions"] == versions()
+    assert json.loads((out / "seed-0" / "policy" / "policy.json").read_text())["versions"] == versions()
     w0 = (out / "seed-0" / "policy" / "policy.safetensors").read_bytes()
     assert w0 != (out / "seed-1" / "policy" / "policy.safetensors").read_bytes()
     code, _, err = run_cli(["train", "--data", str(store), "--out", str(out), "--seeds", "1,1"], capsys)
@@ -197,6 +201,7 @@ def test_train_seeds_one_run_each_and_eval_groups_them(tmp_path, capsys):
     names = [p["name"] for p in doc["policies"]]
     assert names == ["rgb-seed-0-k2", "rgb-seed-1-k2"]
     assert doc["policies"][0]["vary"] == ["cube-small"] and doc["policies"][0]["train_vary"] == []
+    assert json.loads((ev / "rgb-seed-0-k2" / "summary.json").read_text())["versions"] == versions()
     (group,) = doc["seed_groups"]
     assert group["name"] == "rgb-k2" and group["seeds"] == [0, 1] and group["episodes"] == 4
     rows = [json.loads(x) for x in (ev / names[0] / "episodes.jsonl").read_text().splitlines()]

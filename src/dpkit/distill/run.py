@@ -23,6 +23,7 @@ from dpkit.distill.temperature import temperature_distill, temperature_schedule
 from dpkit.policy.checkpoint import git_commit, resolve
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy, load_policy
+from dpkit.provenance import versions
 
 
 def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: DistillConfig, log=print,
@@ -64,7 +65,7 @@ def distill(cfg: DistillConfig) -> dict:
     def student_meta(kind, sampler, steps, records, seconds):
         meta = copy.deepcopy(teacher.meta)
         meta.update({"kind": kind, "sampler": sampler, "default_steps": steps, "git_commit": git_commit(),
-                     "sigma_data": cfg.sigma_data,
+                     "versions": versions(), "sigma_data": cfg.sigma_data,
                      "distillation": {"method": cfg.method, "seconds": seconds, "final_loss": records[-1]["loss"],
                                       "stages": records, "teacher": str(resolve(cfg.teacher)),
                                       "teacher_train_seconds": teacher.meta.get("train_seconds"),

@@ -32,6 +32,7 @@ from dpkit.envs.generic import GymConfig
 from dpkit.eval.seeds import expand as seed_runs_of, seed_groups, stem as policy_stem
 from dpkit.eval.stats import latency_summary, read_episodes, wilson_interval
 from dpkit.policy.checkpoint import read_meta, resolve, size_mb
+from dpkit.provenance import versions
 from dpkit.record.recorder import episode_seed
 
 VARIANTS = ("push", "time-critical", "checkpoint")
@@ -423,6 +424,7 @@ def evaluate(cfg: EvalConfig) -> dict:
         summary["workers"], summary["group"] = cfg.workers, cfg.group
         summary["vary"] = list(cfg.vary)
         summary["train_vary"] = list((entry.meta.get("env_config") or {}).get("vary") or [])
+        summary["versions"] = versions()
         summaries.append(summary)
         (pdir / "summary.json").write_text(json.dumps(summary, indent=1))
         _write_summary(summary_path, cfg, summaries)

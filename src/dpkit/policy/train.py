@@ -28,6 +28,7 @@ from dpkit.data.store import EpisodeStore, read_attrs
 from dpkit.policy.checkpoint import git_commit, read_weights, write_dir_atomically
 from dpkit.policy.config import PolicyConfig, resolve_inputs
 from dpkit.policy.dataset import PolicyData
+from dpkit.provenance import versions
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 
 STATE_DIR = "train_state"
@@ -187,7 +188,7 @@ class Trainer:
         self.ema.copy_to(self.model.parameters())
         self.policy.save(self.out / "policy", {"step": self.step, "train_loss": self.last_loss,
                                                "val_loss": self.last_val, "train_seconds": self.seconds,
-                                               "train_steps_total": loop.steps})
+                                               "train_steps_total": loop.steps, "versions": versions()})
         self.ema.restore(self.model.parameters())
 
     def load(self, run_dir: Path) -> None:

@@ -22,6 +22,7 @@ from dpkit.data.store import EpisodeStore
 from dpkit.envs.config import PushCubeConfig
 from dpkit.envs.vary import describe as describe_vary
 from dpkit.eval.stats import wilson_interval
+from dpkit.provenance import versions
 from dpkit.record.grid import GridExpert
 from dpkit.record.smooth import SmoothExpert
 
@@ -208,7 +209,8 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
         # Sessions are logged even when interrupted: the store holds what was appended.
         lo, hi = wilson_interval(succeeded, attempts)
         session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
-                   "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary)}
+                   "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary),
+                   "versions": versions()}
         recordings = list(store.attrs.get("recordings", [])) + [session]
         store.update_attrs(attempts=start + attempts, recordings=recordings)
         save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
