@@ -3,7 +3,7 @@
     python benchmarks/seeds_shift.py SHIFT.json[:seed-S] [SHIFT.json ...] [--out FILE.json]
 
 Each argument is the ``--out`` file of one ``benchmarks/shift.py`` run (the same
-conditions, the first one the reference). Policy names group by their ``seed-<s>``
+reference condition; conditions missing from one file are left out of the table). Policy names group by their ``seed-<s>``
 token (dpkit.eval.seeds), so ``rgb-seed-1-k10`` and ``rgb-seed-2-k10`` are two seeds of
 ``rgb-k10``; ``FILE:seed-S`` gives every name without such a token in that file the
 seed S (a one-seed run made before the other seeds, e.g. its ``rgb-k10`` is seed 0).
@@ -54,10 +54,13 @@ def group_of(name: str, default_seed: int | None, source: str) -> tuple[str, int
 
 def combine(args: list[str]) -> dict:
     results = [(a, *load(a)) for a in args]
-    conds = results[0][1]["conditions"]
+    first = results[0][1]["conditions"]
     for a, r, _ in results:
-        if r["conditions"] != conds:
-            sys.exit(f"error: {a} has conditions {r['conditions']}, the first file {conds}")
+        if r["reference"] != results[0][1]["reference"]:
+            sys.exit(f"error: {a} has the reference condition {r['reference']}, the first file "
+                     f"{results[0][1]['reference']}")
+    conds = [c for c in first if all(c in r["conditions"] for _, r, _ in results)]      # the shared ones
+    dropped = sorted({c for _, r, _ in results for c in r["conditions"]} - set(conds))
     # group -> seed -> (source, name in source)
     groups: dict[str, dict[int, tuple[dict, str]]] = {}
     for a, r, seed in results:
@@ -70,7 +73,8 @@ def combine(args: list[str]) -> dict:
     groups = {g: m for g, m in groups.items() if len(m) >= 2}
     if not groups:
         sys.exit("error: no policy has two or more seeds across the files")
-    out = {"reference": conds[0], "conditions": conds, "groups": {}, "between_groups": {}, "one_seed_only": single}
+    out = {"reference": conds[0], "conditions": conds, "groups": {}, "between_groups": {}, "one_seed_only": single,
+           "conditions_not_in_every_file": dropped}
     for g, members in groups.items():
         seeds = sorted(members)
         row = {"seeds": seeds}
@@ -130,6 +134,8 @@ def markdown(r: dict) -> str:
             cells.append(cell)
         lines.append(f"| {g} | {', '.join(map(str, row['seeds']))} | " + " | ".join(cells) + " |")
     lines.append("")
+    if r["conditions_not_in_every_file"]:
+        lines += [f"(conditions not in every file, left out: {', '.join(r['conditions_not_in_every_file'])})", ""]
     if r["one_seed_only"]:
         lines += [f"(one seed only, left out: {', '.join(r['one_seed_only'])})", ""]
     for key, v in r["between_groups"].items():

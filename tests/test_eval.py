@@ -239,6 +239,17 @@ def test_seeds_shift_joins_a_one_seed_run_with_later_seeds(tmp_path):
     assert (d["rgb-k10_only"], d["seg-k10_only"]) == (0 + 1 + 0, 2 + 4 + 0)      # seeds 0, 1, 2
     with pytest.raises(SystemExit, match="appears twice"):
         mod.main([f"{a}:seed-1", b])
+    _write_eval(tmp_path / "a" / "dark" / "rgb-k10", eps([0] * 6))                # a condition only seed 0 has
+    _write_eval(tmp_path / "a" / "dark" / "seg-k10", eps([0] * 6))
+    _write_eval(tmp_path / "a" / "dark" / "rgb-varied-k10", eps([0] * 6))
+    shift.main([str(tmp_path / "a" / "plain"), str(tmp_path / "a" / "dark"), str(tmp_path / "a" / "light"),
+                "--out", str(tmp_path / "a3.json")])
+    r3 = mod.main([f"{tmp_path / 'a3.json'}:seed-0", b])
+    assert r3["conditions"] == ["plain", "light"] and r3["conditions_not_in_every_file"] == ["dark"]
+    assert r3["groups"] == r["groups"]
+    shift.main([str(tmp_path / "b" / "light"), str(tmp_path / "b" / "plain"), "--out", str(tmp_path / "brev.json")])
+    with pytest.raises(SystemExit, match="reference condition"):
+        mod.main([f"{a}:seed-0", str(tmp_path / "brev.json")])
     with pytest.raises(SystemExit, match="not a file"):
         mod.main([str(tmp_path / "missing.json"), b])
 
