@@ -1,6 +1,6 @@
 """How much a shift at evaluation time costs each policy, paired on the same episodes.
 
-    python benchmarks/shift.py PLAIN_RUN SHIFTED_RUN [SHIFTED_RUN ...] [--out FILE.json]
+    python benchmarks/shift.py PLAIN_RUN [SHIFTED_RUN ...] [--out FILE.json]
 
 Each argument is the output folder of one `dpkit eval` run (the folder that holds one
 sub-folder per policy, each with `episodes.jsonl`); the first is the reference
@@ -9,7 +9,8 @@ evaluation seed under a `--vary` set. Because an episode's cube placement depend
 on its seed, episode i is the same start in every condition and only the drawn
 variation differs, so the drop of each policy from the first run is tested pairwise
 (exact McNemar, dpkit.eval.stats.paired_comparison). Within each run, every pair of
-policies is compared the same way. Prints a Markdown table; --out writes the figures.
+policies is compared the same way (with the plain run alone, only that). Prints a
+Markdown table; --out writes the figures.
 """
 
 from __future__ import annotations
@@ -96,8 +97,6 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("runs", type=Path, nargs="+")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
-    if len(args.runs) < 2:
-        sys.exit("error: give a reference run and at least one shifted run")
     r = compare(args.runs)
     print(markdown(r))
     if args.out:
