@@ -274,6 +274,9 @@ def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
     assert v["p_value"] == pytest.approx(2 * 6 / 32)          # 2 * P(X <= 1), X ~ Bin(5, 1/2)
     assert r["policies"]["seg-k10"]["colour"]["vs_reference"]["p_value"] == 1.0
     assert r["between_policies"]["colour: rgb-k10 vs seg-k10"]["b_only"] == 3
+    alone = mod.compare([tmp_path / "plain"])                  # the plain run alone: only policy vs policy
+    assert alone["conditions"] == ["plain"] and "vs_reference" not in alone["policies"]["rgb-k10"]["plain"]
+    assert alone["between_policies"]["plain: rgb-k10 vs seg-k10"]["a_only"] == 1
     _write_eval(tmp_path / "other" / "rgb-k10", [{"episode": 0, "seed": 999, "success": True}])
     with pytest.raises(SystemExit, match="differ in their episodes"):
         mod.main([str(tmp_path / "plain"), str(tmp_path / "other")])

@@ -28,8 +28,8 @@ from dpkit.data.store import EpisodeStore, read_attrs
 from dpkit.policy.checkpoint import git_commit, read_weights, write_dir_atomically
 from dpkit.policy.config import PolicyConfig, resolve_inputs
 from dpkit.policy.dataset import PolicyData
-from dpkit.provenance import versions
 from dpkit.policy.diffusion_policy import DiffusionPolicy
+from dpkit.provenance import versions
 
 STATE_DIR = "train_state"
 
