@@ -7,7 +7,10 @@
 #   dpkit experiment experiments/gen-colour-shift-3seed.yaml --size small|full [--dry-run]
 # `--size seeds-1-2` trains and evaluates seeds 1 and 2 only: seed 0 of this recipe is the
 # one-seed run's `rgb` and `seg` policy (benchmarks/results/gen_colour_shift_1seed.json),
-# and benchmarks/seeds_shift.py joins the two into the three-seed table.
+# and benchmarks/seeds_shift.py joins the two into the three-seed table. Run afterwards
+# with `--size small` into the same --out, the runner keeps the recording, the trained
+# seeds 1-2 and their evaluations, and trains and evaluates only seed 0 (all three seeds
+# then come from one install; docs/foundation.md "Determinism").
 # Costs measured here (2 cores, quiet): recording ~6 min, each training ~21 min,
 # 200 image episodes ~3-7 min at 2 workers.
 name: gen-colour-shift-3seed
