@@ -3,10 +3,10 @@
     python benchmarks/seeds_shift.py SHIFT.json[:seed-S] [SHIFT.json ...] [--out FILE.json]
 
 Each argument is the ``--out`` file of one ``benchmarks/shift.py`` run (the same
-reference condition; conditions missing from one file are left out of the table). Policy names group by their ``seed-<s>``
-token (dpkit.eval.seeds), so ``rgb-seed-1-k10`` and ``rgb-seed-2-k10`` are two seeds of
-``rgb-k10``; ``FILE:seed-S`` gives every name without such a token in that file the
-seed S (a one-seed run made before the other seeds, e.g. its ``rgb-k10`` is seed 0).
+reference condition; conditions missing from one file are left out of the table).
+Policy names group by their ``seed-<s>`` token (dpkit.eval.seeds), so ``rgb-seed-1-k10``
+and ``rgb-seed-2-k10`` are two seeds of ``rgb-k10``; ``FILE:seed-S`` gives every name
+without such a token in that file the seed S (a one-seed run made before the other seeds, e.g. its ``rgb-k10`` is seed 0).
 
 For each policy group and condition: every seed's success, the mean and standard
 deviation over seeds with a t 95 % interval of the mean (what another training seed
@@ -54,11 +54,10 @@ def group_of(name: str, default_seed: int | None, source: str) -> tuple[str, int
 
 def combine(args: list[str]) -> dict:
     results = [(a, *load(a)) for a in args]
-    first = results[0][1]["conditions"]
+    first, ref = results[0][1]["conditions"], results[0][1]["reference"]
     for a, r, _ in results:
-        if r["reference"] != results[0][1]["reference"]:
-            sys.exit(f"error: {a} has the reference condition {r['reference']}, the first file "
-                     f"{results[0][1]['reference']}")
+        if r["reference"] != ref:
+            sys.exit(f"error: {a} has the reference condition {r['reference']}, the first file {ref}")
     conds = [c for c in first if all(c in r["conditions"] for _, r, _ in results)]      # the shared ones
     dropped = sorted({c for _, r, _ in results for c in r["conditions"]} - set(conds))
     # group -> seed -> (source, name in source)
