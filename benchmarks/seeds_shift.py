@@ -6,7 +6,8 @@ Each argument is the ``--out`` file of one ``benchmarks/shift.py`` run (the same
 reference condition; conditions missing from one file are left out of the table).
 Policy names group by their ``seed-<s>`` token (dpkit.eval.seeds), so ``rgb-seed-1-k10``
 and ``rgb-seed-2-k10`` are two seeds of ``rgb-k10``; ``FILE:seed-S`` gives every name
-without such a token in that file the seed S (a one-seed run made before the other seeds, e.g. its ``rgb-k10`` is seed 0).
+without such a token in that file the seed S (a one-seed run made before the other
+seeds, e.g. its ``rgb-k10`` is seed 0).
 
 For each policy group and condition: every seed's success, the mean and standard
 deviation over seeds with a t 95 % interval of the mean (what another training seed
