@@ -9,6 +9,9 @@
 # 22 min, 500 RGB episodes 4.5-8 min at 2 workers. The progressive rows of docs/distillation.md
 # ("With the 78 % teacher") were made by the equivalent direct commands given there, on a store
 # recorded with the same expert and seed (runs/gcs/plain.zarr, which also holds segmentation).
+# The staged rows (dest2-c1, dest2-c2; "The staged students") came from a retrained teacher of the
+# same recipe on a slower day: teacher 2 h 57 min, config 1 17 min, config 2 38 min, 500 RGB
+# episodes 11-14 min at 2 workers.
 name: table-5.4-rgb
 sizes:
   small: {demos: 199, preset: tiny, train_steps: 30000, episodes: 500, workers: 2,
