@@ -50,10 +50,19 @@ steps:
       names: [original-K1, dest3-K1, consistency-K1]
       episodes: "${episodes}"
       workers: "${workers}"
+  # The eps-students (temperature, staged) at one step: expected to fail (eps -> x0 at the
+  # last timestep amplifies errors), measured rather than assumed.
+  - eval:
+      name: k1-eps
+      checkpoints: [dest1, dest2-c1, dest2-c2]
+      steps: [1]
+      names: [dest1-K1, dest2-c1-K1, dest2-c2-K1]
+      episodes: "${episodes}"
+      workers: "${workers}"
   - eval:
       name: v
       checkpoints: ["dest3-v/steps-2@2", "dest3-v@1"]
       names: [dest3-v-K2, dest3-v-K1]
       episodes: "${episodes}"
       workers: "${workers}"
-  - report: {name: report, results: [k10, k2, k1, v], title: "Table 5.4: distillation to 2 and 1 steps"}
+  - report: {name: report, results: [k10, k2, k1, k1-eps, v], title: "Table 5.4: distillation to 2 and 1 steps"}
