@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dpkit.data.filtering import inside_box
-from dpkit.eval.stats import wilson_interval
+from dpkit.data.quality import inside_box
+from dpkit.stats import wilson_interval
 
 
 def _rate(succ: list[bool]) -> dict:

@@ -22,7 +22,8 @@ import json
 import sys
 from pathlib import Path
 
-from dpkit.eval.stats import episode_successes, paired_comparison
+from dpkit.eval.episodes import episode_successes
+from dpkit.stats import paired_comparison
 
 DEFAULT_GOALS = {2: 0.97, 1: 0.90}
 

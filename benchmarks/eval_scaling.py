@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from dpkit.eval.evaluate import EvalConfig, evaluate
+from dpkit.eval.config import EvalConfig
+from dpkit.eval.evaluate import evaluate
 
 
 def episodes(out: Path, name: str) -> dict:

@@ -21,7 +21,7 @@ import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
 from dpkit.envs.push_cube import PushCubeEnv
-from dpkit.eval.stats import wilson_interval
+from dpkit.stats import wilson_interval
 from dpkit.record.recorder import RecordConfig, record
 
 
@@ -36,8 +36,8 @@ def digest(path: Path) -> str:
 def expert_success(expert: str, n: int, tmp: Path, variant_env: PushCubeConfig | None = None) -> dict:
     out = tmp / f"{expert}-success.zarr"
     cfg = RecordConfig(out=str(out), expert=expert, episodes=n, seed=0, workers=2, keep_failed=True,
-                       env=variant_env or PushCubeConfig())
-    s = record(cfg, progress=False)
+                       env=variant_env or PushCubeConfig(), progress=False)
+    s = record(cfg)
     lo, hi = wilson_interval(s["successes"], s["attempts"])
     return {"expert": expert, "attempts": s["attempts"], "successes": s["successes"],
             "success_rate": s["success_rate"], "ci95": [lo, hi], "strategies": s["strategies"]}
@@ -45,9 +45,9 @@ def expert_success(expert: str, n: int, tmp: Path, variant_env: PushCubeConfig |
 
 def recording_time(obs: tuple[str, ...], n: int, tmp: Path) -> dict:
     out = tmp / f"time-{'-'.join(obs)}.zarr"
-    cfg = RecordConfig(out=str(out), expert="smooth", episodes=n, seed=0, workers=2, obs=obs)
+    cfg = RecordConfig(out=str(out), expert="smooth", episodes=n, seed=0, workers=2, obs=obs, progress=False)
     t0 = time.perf_counter()
-    s = record(cfg, progress=False)
+    s = record(cfg)
     seconds = time.perf_counter() - t0
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     return {"obs": list(obs), "episodes": s["kept"], "attempts": s["attempts"], "steps": s["steps_in_store"],
@@ -80,7 +80,7 @@ def determinism(tmp: Path, n: int) -> dict:
     paths = []
     for workers in (1, 2):
         out = tmp / f"det-{workers}.zarr"
-        record(RecordConfig(out=str(out), expert="smooth", episodes=n, seed=3, workers=workers), progress=False)
+        record(RecordConfig(out=str(out), expert="smooth", episodes=n, seed=3, workers=workers, progress=False))
         paths.append(out)
     return {"episodes": n, "workers_compared": [1, 2], "identical": digest(paths[0]) == digest(paths[1])}
 

@@ -1,11 +1,12 @@
 """predict_chunk latency and training throughput of the tiny and chi2023 presets.
 
     python benchmarks/latency.py [--presets tiny,chi2023] [--runs 20] [--threads T] [--interleave]
+                                 [--sampler ddim|ddim_grid|ddpm|dpmsolver|consistency]
                                  [--out benchmarks/results/latency.json]
 
 For every preset (RGB observations, 96x96 images cropped to 84) and batch size (1,
 32), one run times: the observation encoder pass, one U-Net forward, and
-``predict_chunk`` at K = 100, 10, 2, 1 (DDIM). Medians of ``--runs`` repetitions;
+``predict_chunk`` at K = 100, 10, 2, 1 (DDIM, or ``--sampler``). Medians of ``--runs`` repetitions;
 with ``--interleave`` the three are timed in alternating rounds for each K, so that a
 change of the machine's speed during the run (other jobs, clocks) does not fall on
 the chunk alone.
@@ -31,6 +32,7 @@ from dpkit.policy.config import PolicyConfig, preset
 from dpkit.policy.diffusion import DiffusionModel
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 from dpkit.policy.normalizer import Normalizer
+from dpkit.policy.samplers import sampler_names
 
 
 def median_time(fn, runs: int, warmup: int = 2) -> float:
@@ -59,18 +61,19 @@ def median_times(fns: dict, runs: int, warmup: int = 1) -> dict[str, float]:
     return {name: statistics.median(v) for name, v in times.items()}
 
 
-def build(name: str) -> DiffusionPolicy:
-    cfg = from_dict(PolicyConfig, {**preset(name), "obs": ["rgb"]})
+def build(name: str, sampler: str = "ddim") -> DiffusionPolicy:
+    cfg = from_dict(PolicyConfig, {**preset(name)["policy"], "obs": ["rgb"], "diffusion": {"sampler": sampler}})
     norm = Normalizer({"ee_pos": {"min": [0.1, -0.5], "max": [0.8, 0.5]},
                        "action": {"min": [0.1, -0.5], "max": [0.8, 0.5]}})
     torch.manual_seed(0)
     return DiffusionPolicy(cfg, DiffusionModel(cfg, lowdim_dim=2, action_dim=2), norm)
 
 
-def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interleave: bool = False) -> dict:
-    pol = build(name)
+def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interleave: bool = False,
+                 sampler: str = "ddim") -> dict:
+    pol = build(name, sampler)
     model = pol.model
-    out = {"preset": name, "parameters": pol.parameters,
+    out = {"preset": name, "sampler": sampler, "parameters": pol.parameters,
            "encoder_parameters": sum(p.numel() for p in model.encoder.parameters()),
            "unet_parameters": sum(p.numel() for p in model.unet.parameters()), "batches": {}}
     rng = np.random.default_rng(0)
@@ -135,6 +138,8 @@ def main() -> None:
     ap.add_argument("--batches", default="1,32")
     ap.add_argument("--ks", default="100,10,2,1")
     ap.add_argument("--out", default="benchmarks/results/latency.json")
+    ap.add_argument("--sampler", default="ddim", choices=sampler_names(),
+                    help="the sampler of every chunk (dpkit.policy.samplers)")
     ap.add_argument("--interleave", action="store_true",
                     help="time encoder, U-Net forward and chunk in alternating rounds for every K (the ratio's "
                          "bound then comes from the same rounds as the chunk) instead of one after the other")
@@ -147,7 +152,8 @@ def main() -> None:
            "interleave": args.interleave, "presets": []}
     for name in args.presets.split(","):
         res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],
-                                           [int(k) for k in args.ks.split(",")], args.interleave))
+                                           [int(k) for k in args.ks.split(",")], args.interleave,
+                                           args.sampler))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(res, indent=1))
     print(f"wrote {args.out}")

@@ -26,7 +26,7 @@ import torch
 from dpkit.data.store import EpisodeStore
 from dpkit.policy.checkpoint import resolve
 from dpkit.policy.dataset import PolicyData
-from dpkit.policy.diffusion_policy import load_policy
+from dpkit.factory import load_policy
 
 
 def parse(spec: str) -> tuple[str, list[int]]:
@@ -49,7 +49,7 @@ def open_loop(path: str, steps: list[int], windows: int, seed: int) -> list[dict
     rows = []
     for k in steps or [policy.default_steps]:
         gens = [torch.Generator().manual_seed(seed * 100_003 + i) for i in range(actions.shape[0])]
-        pred = policy._sample(cond, k, policy.sampler, gens)
+        pred = policy.sample(cond, k, gens)
         err = (pred - actions) ** 2
         rows.append({"policy": str(resolve(path)), "kind": policy.meta.get("kind", "diffusion"), "steps": k,
                      "windows": int(actions.shape[0]), "mse_chunk": float(err.mean()),

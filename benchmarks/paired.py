@@ -4,7 +4,7 @@
 
 Each argument is a policy folder of a `dpkit eval` run (the one that holds
 `episodes.jsonl`). Prints both success rates, the episodes only one of them wins and
-the exact McNemar p-value (dpkit.eval.stats.paired_comparison). Both runs must hold the
+the exact McNemar p-value (dpkit.stats.paired_comparison). Both runs must hold the
 same episodes; with `--shared` the comparison uses the episodes they share (e.g. the
 first 200 of a 300-episode run against a 200-episode run of the same --seed) and says
 how many of each it left out.
@@ -17,7 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-from dpkit.eval.stats import episode_successes, paired_comparison
+from dpkit.eval.episodes import episode_successes
+from dpkit.stats import paired_comparison
 
 
 def successes(folder: Path) -> dict[tuple[int, int], bool]:

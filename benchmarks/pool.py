@@ -23,7 +23,8 @@ import numpy as np
 import yaml
 
 from dpkit.envs.config import PushCubeConfig
-from dpkit.eval.stats import read_episodes, wilson_interval
+from dpkit.eval.episodes import read_episodes
+from dpkit.stats import wilson_interval
 
 NEAR_M = 0.05
 

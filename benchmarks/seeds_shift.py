@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from dpkit.eval.seeds import split_name, spread
-from dpkit.eval.stats import mcnemar_p
+from dpkit.stats import mcnemar_p
 
 
 def load(arg: str) -> tuple[dict, int | None]:

@@ -8,7 +8,7 @@ condition, usually the plain task, the others the same checkpoints and the same
 evaluation seed under a `--vary` set. Because an episode's cube placement depends only
 on its seed, episode i is the same start in every condition and only the drawn
 variation differs, so the drop of each policy from the first run is tested pairwise
-(exact McNemar, dpkit.eval.stats.paired_comparison). Within each run, every pair of
+(exact McNemar, dpkit.stats.paired_comparison). Within each run, every pair of
 policies is compared the same way (with the plain run alone, only that). Prints a
 Markdown table; --out writes the figures.
 """
@@ -21,7 +21,8 @@ import json
 import sys
 from pathlib import Path
 
-from dpkit.eval.stats import episode_successes, paired_comparison, wilson_interval
+from dpkit.eval.episodes import episode_successes
+from dpkit.stats import paired_comparison, wilson_interval
 
 
 def policies(run: Path) -> dict[str, dict[tuple[int, int], bool]]:

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from dpkit.envs import PushCubeConfig  # noqa: E402
 from dpkit.envs.push_cube import PushCubeEnv  # noqa: E402
-from dpkit.record.recorder import episode_seed  # noqa: E402
+from dpkit.seeding import episode_seed  # noqa: E402
 
 
 def first_frames(vary: tuple[str, ...], seeds: list[int]):

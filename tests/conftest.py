@@ -51,7 +51,7 @@ def tiny_policy(tmp_path_factory):
     from dpkit.record.recorder import RecordConfig, record
     root = tmp_path_factory.mktemp("tiny")
     store = root / "state.zarr"
-    record(RecordConfig(out=str(store), episodes=3, workers=1), progress=False)
+    record(RecordConfig(out=str(store), episodes=3, workers=1, progress=False))
     out = root / "policy"
     with pytest.raises(SystemExit) as e:
         main(["train", "--data", str(store), "--out", str(out), "--train.steps", "12",

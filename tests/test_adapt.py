@@ -10,7 +10,7 @@ from conftest import load_repo_script, run_cli
 from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
 from dpkit.adapt.criticality import CriticalityEstimator
 from dpkit.data.store import EpisodeStore
-from dpkit.policy.diffusion_policy import load_policy
+from dpkit.factory import load_policy
 
 
 def _line_store(tmp_path):

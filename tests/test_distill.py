@@ -10,13 +10,11 @@ from diffusers import DDIMScheduler
 from conftest import load_repo_script
 from dpkit.config import from_dict
 from dpkit.distill.config import DistillConfig
-from dpkit.distill.consistency import ConsistencyPolicy, consistency_distill
+from dpkit.distill.consistency import consistency_distill
 from dpkit.distill.core import run_stage
 from dpkit.distill.progressive import halving_chain, progressive, stage_grids, two_step_target
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
-from dpkit.policy.diffusion_policy import DiffusionPolicy
-from dpkit.policy.normalizer import Normalizer
 
 TOY = {"obs": ["state"], "horizon": 4, "n_obs_steps": 2, "n_action_steps": 2,
        "unet": {"down_dims": [32, 64], "kernel_size": 3, "n_groups": 8, "step_embed_dim": 32},
@@ -93,11 +91,9 @@ def toy_teacher():
 
 
 @torch.no_grad()
-def _samples(model, steps, sampler, n=256, policy_cls=None):
+def _samples(model, steps, sampler, n=256):
     cond = model.encode({}, torch.zeros(n, 2, 2))
     gens = [torch.Generator().manual_seed(i) for i in range(n)]
-    if policy_cls is not None:
-        return policy_cls._sample(cond, steps, sampler, gens)
     return model.sample(cond, steps, sampler=sampler, generators=gens)
 
 
@@ -123,12 +119,10 @@ def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher, predictio
 def test_consistency_student_keeps_both_modes(toy_teacher):
     cfg = DistillConfig(teacher="x", out="y", method="consistency", lr=1e-3, cd_grid=20, progress=False)
     student, _ = consistency_distill(toy_teacher, toy_batches, 900, cfg, log=lambda *a: None)
-    norm = Normalizer({"ee_pos": {"min": [-1, -1], "max": [1, 1]}, "action": {"min": [-1, -1], "max": [1, 1]}})
-    policy = ConsistencyPolicy(student.cfg, student, norm, {"sigma_data": 0.5})
+    assert student.cfg.diffusion.sigma_data == cfg.sigma_data
     for steps in (1, 3):
-        cov, rare = coverage(_samples(student, steps, None, policy_cls=policy))
+        cov, rare = coverage(_samples(student, steps, "consistency"))
         assert cov > 0.8 and rare > 0.25, (steps, cov, rare)
-    assert isinstance(policy, DiffusionPolicy)
 
 
 @pytest.mark.parametrize("argv", [
@@ -142,7 +136,7 @@ def test_distill_cli_students_record_time_and_loss(tiny_policy, tmp_path, capsys
     from pathlib import Path
 
     from conftest import run_cli
-    from dpkit.policy.diffusion_policy import load_policy
+    from dpkit.factory import load_policy
     root = Path(__file__).resolve().parents[1]
     argv = [a if not a.startswith("experiments/") else str(root / a) for a in argv]
     out = tmp_path / "student"
@@ -155,7 +149,13 @@ def test_distill_cli_students_record_time_and_loss(tiny_policy, tmp_path, capsys
     pol = load_policy(out)
     obs = {"ee_pos": np.zeros((2, 2, 2), np.float32), "cube_pose": np.zeros((2, 2, 3), np.float32)}
     assert pol.predict_chunk(obs).shape == (2, 16, 2)
-    assert pol.default_steps == meta["default_steps"]
+    diffusion = meta["policy_config"]["diffusion"]          # how it samples: its config, nowhere else
+    assert "sampler" not in meta and "default_steps" not in meta
+    assert pol.default_steps == diffusion["inference_steps"] and pol.sampler == diffusion["sampler"]
+    method = argv[argv.index("--method") + 1] if "--method" in argv else "staged"
+    expected = {"progressive": ("ddim_grid", 1), "consistency": ("consistency", 1),
+                "temperature": ("ddim_grid", 2), "staged": ("ddim_grid", 2)}[method]
+    assert (pol.sampler, pol.default_steps) == expected
 
 
 def test_weight_average_warms_up_and_caps():

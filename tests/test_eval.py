@@ -5,8 +5,9 @@ import json
 import pytest
 
 from conftest import load_repo_script, run_cli
-from dpkit.eval.evaluate import EvalConfig, evaluate
-from dpkit.eval.stats import paired_comparison, wilson_interval
+from dpkit.eval.config import EvalConfig
+from dpkit.eval.evaluate import evaluate
+from dpkit.stats import paired_comparison, wilson_interval
 
 KEYS = ("episode", "seed", "success", "steps", "final_dist", "trajectory")
 
@@ -84,6 +85,29 @@ def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--env", "mars",
                             "--out", str(tmp_path / "x")], capsys)
     assert code == 2 and "unknown env 'mars'" in err
+
+
+def test_eval_with_another_sampler_records_it(tiny_policy, tmp_path, capsys):
+    from dpkit.eval.summary import checkpoint_sampling
+    from dpkit.policy.checkpoint import read_meta
+    own, _ = checkpoint_sampling(read_meta(tiny_policy))
+    other = "dpmsolver" if own != "dpmsolver" else "ddpm"
+    code, _, err = run_cli(["eval", str(tiny_policy), "--sampler", other, "--episodes", "2", "--steps", "2",
+                            "--group", "2", "--workers", "1", "--out", str(tmp_path / "cli"), "--progress", "false",
+                            "--plots", "false"], capsys)
+    assert code == 0, err
+    p = json.loads((tmp_path / "cli" / "summary.json").read_text())["policies"][0]
+    assert (p["sampler"], p["steps"]) == (other, 2)
+    in_process = _eval(tiny_policy, tmp_path / "w0", workers=0, episodes=2, sampler=other)["policies"][0]
+    assert in_process["sampler"] == other
+    assert _episodes(tmp_path / "w0", p["name"]) == _episodes(tmp_path / "cli", p["name"])
+    default = _eval(tiny_policy, tmp_path / "own", workers=0, episodes=2)["policies"][0]
+    assert default["sampler"] == own
+    assert _episodes(tmp_path / "own", p["name"]) != _episodes(tmp_path / "cli", p["name"])
+    with pytest.raises(Exception, match="sampler="):        # other samples: not the same episodes
+        _eval(tiny_policy, tmp_path / "cli", workers=0, episodes=2)
+    code, _, err = run_cli(["eval", str(tiny_policy), "--sampler", "nope", "--out", str(tmp_path / "x")], capsys)
+    assert code == 2 and "unknown sampler 'nope'" in err and len(err.strip().splitlines()) == 1, err
 
 
 @pytest.mark.parametrize("n", [1, 7, 50, 1000])

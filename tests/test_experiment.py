@@ -105,7 +105,7 @@ def test_rgb_table_recipe_distils_a_relative_action_rgb_teacher():
     log = Runner(ExperimentConfig(recipe=str(recipe), size="small", dry_run=True)).run()
     cfg = {s["name"]: s["config"] for s in log["steps"]}
     assert cfg["smooth-rgb"].env.action_mode == "ee_rel" and "rgb" in cfg["smooth-rgb"].obs
-    assert tuple(cfg["teacher"].obs) == ("rgb",) and cfg["teacher"].policy.action_key == "action"
+    assert tuple(cfg["teacher"].policy.obs) == ("rgb",) and cfg["teacher"].policy.action_key == "action"
     methods = {cfg[n].method for n in ("dest3-v", "dest3-pd", "consistency", "dest1", "dest2-c1", "dest2-c2")}
     assert methods == {"progressive", "consistency", "temperature", "staged"}
     assert all(cfg[n].teacher == str(cfg["teacher"].out) for n in ("dest3-v", "consistency", "dest2-c2"))
@@ -121,8 +121,8 @@ def test_action_space_recipe_trains_both_action_keys_on_one_relative_recording()
         assert cfg["demos"].env.action_mode == "ee_rel" and cfg["demos"].expert == "smooth"
         assert cfg["absolute"].policy.action_key == "ee_target" and cfg["relative"].policy.action_key == "action"
         assert cfg["absolute"].data == cfg["relative"].data == str(cfg["demos"].out)
-        for field in ("preset", "seed"):
-            assert getattr(cfg["absolute"], field) == getattr(cfg["relative"], field)
+        assert cfg["absolute"].seed == cfg["relative"].seed
+        assert cfg["absolute"].policy.preset == cfg["relative"].policy.preset == ("tiny" if size == "small" else "chi2023")
         assert cfg["absolute"].policy.unet == cfg["relative"].policy.unet
         assert cfg["absolute"].train == cfg["relative"].train
         assert cfg["k10"].checkpoints == [str(cfg["absolute"].out), str(cfg["relative"].out)]

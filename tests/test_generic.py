@@ -89,33 +89,34 @@ def test_bad_env_and_expert_are_one_line_errors(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------- declared keys
-def test_resolve_inputs_from_declared_keys():
-    from dpkit.policy.config import PolicyConfig, resolve_inputs
+def test_store_inputs_from_declared_keys():
+    from dpkit.policy.config import PolicyConfig, with_store_inputs
     attrs = {"observation_keys": {"lowdim": ["pos", "goal"], "image": ["cam"]}, "action_key": "act"}
-    cfg = PolicyConfig()
-    resolve_inputs(cfg, attrs)
+    given = PolicyConfig()
+    cfg = with_store_inputs(given, attrs)
     assert cfg.lowdim_keys == ("pos", "goal") and cfg.image_keys == () and cfg.action_key == "act"
-    cfg = PolicyConfig(obs=("state", "cam"))
-    resolve_inputs(cfg, attrs)
+    assert given == PolicyConfig()                            # the config given is not changed
+    cfg = with_store_inputs(PolicyConfig(obs=("state", "cam")), attrs)
     cfg.validate()
     assert cfg.image_keys == ("cam",) and cfg.obs_keys == ("pos", "goal", "cam")
     with pytest.raises(DpkitError, match="'rgb' is not declared"):
-        resolve_inputs(PolicyConfig(obs=("state", "rgb")), attrs)
-    cfg = PolicyConfig(lowdim_inputs=("goal",))               # explicit inputs win
-    resolve_inputs(cfg, attrs)
+        with_store_inputs(PolicyConfig(obs=("state", "rgb")), attrs)
+    cfg = with_store_inputs(PolicyConfig(lowdim_inputs=("goal",)), attrs)     # explicit inputs win
     assert cfg.lowdim_keys == ("goal",)
-    cfg = PolicyConfig()                                      # push-cube store: unchanged
-    resolve_inputs(cfg, {"env_config": {}})
+    cfg = with_store_inputs(PolicyConfig(), {"env_config": {}})              # push-cube store: unchanged
     assert cfg.lowdim_keys == ("ee_pos", "cube_pose") and not cfg.generic
 
 
 def test_train_config_reads_the_store_declarations(tmp_path):
     from dpkit.data.store import EpisodeStore
-    from dpkit.policy.train import TrainConfig
+    from dpkit.policy.train import TrainConfig, resolved
     _toy_store(tmp_path / "a.zarr")
-    cfg = TrainConfig(data=str(tmp_path / "a.zarr"), out=str(tmp_path / "run"))
-    cfg.validate()
+    given = TrainConfig(data=str(tmp_path / "a.zarr"), out=str(tmp_path / "run"))
+    given.validate()                                           # pure: reads nothing, changes nothing
+    assert given == TrainConfig(data=str(tmp_path / "a.zarr"), out=str(tmp_path / "run"))
+    cfg = resolved(given)
     assert cfg.policy.lowdim_keys == ("pos",) and cfg.policy.action_key == "action"
+    assert given.policy.lowdim_keys == ("ee_pos", "cube_pose")
     bare = EpisodeStore.create(tmp_path / "bare.zarr", {})     # declares nothing: name the keys
     bare.append_episode({"q": np.zeros((3, 2), np.float32), "u": np.zeros((3, 1), np.float32)})
     cfg = from_dict(TrainConfig, {"data": str(bare.path), "out": str(tmp_path / "r2"),

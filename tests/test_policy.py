@@ -17,7 +17,8 @@ from dpkit.config import DpkitError, from_dict
 from dpkit.envs import PushCubeConfig
 from dpkit.policy.config import PolicyConfig, preset
 from dpkit.policy.diffusion import DiffusionModel
-from dpkit.policy.diffusion_policy import DiffusionPolicy, load_policy
+from dpkit.factory import load_policy
+from dpkit.policy.diffusion_policy import DiffusionPolicy
 from dpkit.policy.encoder import ResNetGN, crop_images
 from dpkit.policy.normalizer import Normalizer
 from dpkit.record.recorder import RecordConfig, record
@@ -29,7 +30,7 @@ SMALL = SMALL_POLICY
 def stores(tmp_path_factory):
     root = tmp_path_factory.mktemp("stores")
     state = root / "state.zarr"
-    record(RecordConfig(out=str(state), episodes=2, workers=1), progress=False)
+    record(RecordConfig(out=str(state), episodes=2, workers=1, progress=False))
     rgb = root / "rgb.zarr"
     record(RecordConfig(out=str(rgb), episodes=2, workers=1, obs=("state", "rgb"),
                         env=PushCubeConfig(image_size=32)), progress=False)
@@ -43,14 +44,14 @@ def trained(tiny_policy):
 
 def test_presets_build_and_count_parameters():
     for name, expect in (("tiny", (3e5, 6e6)), ("chi2023", (5e7, 9e7))):
-        cfg = from_dict(PolicyConfig, {**preset(name), "obs": ["rgb"]})
+        cfg = from_dict(PolicyConfig, {**preset(name)["policy"], "obs": ["rgb"]})
         m = DiffusionModel(cfg, lowdim_dim=2, action_dim=2)
         n = sum(p.numel() for p in m.parameters())
         assert expect[0] < n < expect[1], (name, n)
 
 
 def test_resnet_and_crop_shapes():
-    cfg = from_dict(PolicyConfig, preset("tiny")).encoder
+    cfg = from_dict(PolicyConfig, preset("tiny")["policy"]).encoder
     net = ResNetGN(cfg)
     assert net(torch.zeros(3, 3, 84, 84)).shape == (3, cfg.feature_dim)
     x = torch.arange(2 * 3 * 96 * 96, dtype=torch.float32).reshape(2, 3, 96, 96)

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from dpkit.config import DpkitError
-from dpkit.data.filtering import parse_drop, worst
 from dpkit.data.quality import (CoverageConfig, DiversityConfig, Paths, RegionConfig,
                                 SmoothnessConfig, belt_masks, coverage, diversity, error_handling,
-                                mean_distance_in_rectangle, resample, resolve_regions, score_paths,
-                                smoothness)
+                                mean_distance_in_rectangle, parse_drop, resample, resolve_regions,
+                                score_paths, smoothness, worst)
 from dpkit.data.store import EpisodeStore
 
 ENV = {"start_x": [0.28, 0.40], "start_y": [-0.35, 0.35], "target": [0.60, 0.0], "success_radius": 0.02}

@@ -9,7 +9,8 @@ from conftest import run_cli
 from dpkit.data.store import EpisodeStore
 from dpkit.envs import PushCubeConfig
 from dpkit.record.grid import GridExpert
-from dpkit.record.recorder import RecordConfig, episode_seed, record, run_expert_episode
+from dpkit.record.recorder import RecordConfig, record, run_expert_episode
+from dpkit.seeding import episode_seed
 from dpkit.record.smooth import SmoothExpert
 
 
@@ -23,8 +24,8 @@ def _digest(path: Path) -> str:
 
 def test_same_seed_same_store_whatever_the_workers(tmp_path):
     a, b = tmp_path / "a.zarr", tmp_path / "b.zarr"
-    record(RecordConfig(out=str(a), episodes=4, seed=7, workers=1), progress=False)
-    record(RecordConfig(out=str(b), episodes=4, seed=7, workers=2), progress=False)
+    record(RecordConfig(out=str(a), episodes=4, seed=7, workers=1, progress=False))
+    record(RecordConfig(out=str(b), episodes=4, seed=7, workers=2, progress=False))
     for p in (a, b):
         (p / "record_config.yaml").unlink()
     assert _digest(a) == _digest(b)
@@ -32,11 +33,12 @@ def test_same_seed_same_store_whatever_the_workers(tmp_path):
 
 def test_append_continues_attempts_and_keep_failed(tmp_path):
     path = tmp_path / "s.zarr"
-    cfg = RecordConfig(out=str(path), episodes=2, seed=1, workers=1, env=PushCubeConfig(max_steps=30))
+    cfg = RecordConfig(out=str(path), episodes=2, seed=1, workers=1, env=PushCubeConfig(max_steps=30),
+                       progress=False)
     cfg.keep_failed = True
-    s1 = record(cfg, progress=False)          # 30 steps are too few: failures kept
+    s1 = record(cfg)          # 30 steps are too few: failures kept
     assert s1["attempts"] == 2 and s1["kept"] == 2
-    s2 = record(cfg, progress=False)
+    s2 = record(cfg)
     store = EpisodeStore.open(path)
     assert store.n_episodes == 4 and store.attrs["attempts"] == 4
     seeds = store.meta("seed").tolist()

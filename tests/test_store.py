@@ -106,7 +106,7 @@ def test_mismatched_episode_keys(tmp_path):
 def test_sigkill_during_recording_keeps_completed_episodes(tmp_path):
     path = tmp_path / "rec.zarr"
     code = ("from dpkit.record.recorder import RecordConfig, record\n"
-            f"record(RecordConfig(out={str(path)!r}, episodes=500, workers=1), progress=False)\n")
+            f"record(RecordConfig(out={str(path)!r}, episodes=500, workers=1, progress=False))\n")
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 60

@@ -110,3 +110,11 @@ def test_slider_and_mouse_sources_read_their_inputs():
     assert mouse.poll().target is None            # no movement: keep the last target
     gui.keys = {ord("q"): p.KEY_WAS_TRIGGERED}
     assert mouse.poll().quit
+
+
+def test_teleop_does_not_import_the_recorder():
+    # recorder imports teleop; the shared pieces live in dpkit.record.session.
+    import subprocess
+    import sys
+    code = "import sys, dpkit.record.teleop; sys.exit('dpkit.record.recorder' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -14,7 +14,7 @@ from dpkit.envs import PushCubeConfig
 from dpkit.envs.push_cube import PushCubeEnv
 from dpkit.envs.vary import describe, draw, parse
 from dpkit.eval.seeds import expand, seed_groups, split_name
-from dpkit.eval.stats import wilson_interval
+from dpkit.stats import wilson_interval
 from dpkit.record.recorder import RecordConfig, record
 
 # The observation after reset(seed=7) and three steps, computed before variations existed
@@ -147,31 +147,31 @@ def test_varied_size_colour_light_and_distractor_change_the_sim():
 def test_record_vary_stores_the_spec_and_does_not_depend_on_workers(tmp_path):
     spec = ("cube-size", "colour-shift")
     a, b = tmp_path / "a.zarr", tmp_path / "b.zarr"
-    record(RecordConfig(out=str(a), episodes=2, seed=3, workers=1, vary=spec), progress=False)
-    record(RecordConfig(out=str(b), episodes=2, seed=3, workers=2, vary=spec), progress=False)
+    record(RecordConfig(out=str(a), episodes=2, seed=3, workers=1, vary=spec, progress=False))
+    record(RecordConfig(out=str(b), episodes=2, seed=3, workers=2, vary=spec, progress=False))
     assert _digest(a) == _digest(b)
     attrs = EpisodeStore.open(a).attrs
     assert attrs["env_config"]["vary"] == list(spec)
     assert attrs["vary"] == describe(spec) and attrs["recordings"][0]["vary"] == list(spec)
     assert "cube-size" in (a / "record_config.yaml").read_text()
     plain = tmp_path / "plain.zarr"
-    record(RecordConfig(out=str(plain), episodes=1, workers=1), progress=False)
+    record(RecordConfig(out=str(plain), episodes=1, workers=1, progress=False))
     assert _digest(plain) != _digest(a)
     with pytest.raises(DpkitError, match="differs in vary"):          # one store, one condition
-        record(RecordConfig(out=str(plain), episodes=1, workers=1, vary=spec), progress=False)
+        record(RecordConfig(out=str(plain), episodes=1, workers=1, vary=spec, progress=False))
     # A store written before the new env fields existed still takes appends.
     meta = json.loads((plain / "zarr.json").read_text())
     for key in ("vary", "light_intensity", "light_direction", "distractor"):
         meta["attributes"]["env_config"].pop(key)
     (plain / "zarr.json").write_text(json.dumps(meta))
-    record(RecordConfig(out=str(plain), episodes=1, workers=1), progress=False)
+    record(RecordConfig(out=str(plain), episodes=1, workers=1, progress=False))
     assert EpisodeStore.open(plain).n_episodes == 2
 
 
 # ------------------------------------------------------------------ seeds
 def test_train_seeds_one_run_each_and_eval_groups_them(tmp_path, capsys):
     store = tmp_path / "d.zarr"
-    record(RecordConfig(out=str(store), episodes=2, workers=1), progress=False)
+    record(RecordConfig(out=str(store), episodes=2, workers=1, progress=False))
     out = tmp_path / "rgb"
     code, text, err = run_cli(["train", "--data", str(store), "--out", str(out), "--seeds", "0,1",
                                "--train.steps", "2", "--train.ckpt_every", "2", *SMALL_POLICY], capsys)

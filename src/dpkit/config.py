@@ -220,6 +220,24 @@ def merge(base: dict, extra: dict) -> dict:
     return out
 
 
+def fold_aliases(data: dict, aliases: dict[str, str]) -> dict:
+    """``data`` with each top-level key of ``aliases`` moved to the dotted field it
+    stands for (``{"obs": "policy.obs"}``); an alias wins over the field it names, as
+    the more specific spelling a user chose. Recipes and saved configs go through this
+    as command-line flags do."""
+    out = dict(data)
+    for alias, dotted in aliases.items():
+        if alias in out and alias != dotted:
+            value = out.pop(alias)
+            parts = dotted.split(".")
+            node = out
+            for part in parts[:-1]:
+                node[part] = dict(node.get(part) or {})
+                node = node[part]
+            node[parts[-1]] = value
+    return out
+
+
 def _bool_path(cls, dotted: str) -> bool:
     """Whether a dotted key names a bool field (so ``--flag`` alone means true)."""
     node = cls
@@ -234,13 +252,15 @@ def _bool_path(cls, dotted: str) -> bool:
 
 
 def parse_args(cls, argv: list[str], positional: str | None = None,
-               aliases: dict[str, str] | None = None, base: dict | None = None):
+               aliases: dict[str, str] | None = None, base: dict | None = None, build=None):
     """Parse ``argv`` into dataclass ``cls``.
 
     ``positional`` names the field that collects bare arguments (a list/tuple field
     takes all of them, any other field exactly one). ``aliases`` maps a flag name
     to a dotted field path, e.g. ``{"steps": "eval.steps"}``. ``base`` holds preset
     values between the dataclass defaults and the recipe (e.g. a task variant).
+    ``build(mapping) -> config`` replaces ``from_dict(cls, mapping)`` for a command
+    whose values depend on each other (a preset named among them).
     """
     aliases = aliases or {}
     overrides: dict = {}
@@ -270,7 +290,7 @@ def parse_args(cls, argv: list[str], positional: str | None = None,
         else:
             bare.append(tok)
         i += 1
-    data = merge(merge(base or {}, recipe), overrides)
+    data = merge(merge(base or {}, fold_aliases(recipe, aliases)), overrides)
     if bare:
         if positional is None:
             raise DpkitError(f"unexpected argument '{bare[0]}'")
@@ -281,7 +301,7 @@ def parse_args(cls, argv: list[str], positional: str | None = None,
             data[positional] = bare[0]
         else:
             raise DpkitError(f"expected one {positional}, got {len(bare)}: {' '.join(bare)}")
-    return from_dict(cls, data)
+    return build(data) if build is not None else from_dict(cls, data)
 
 
 def save_config(cfg, path: str | Path) -> Path:

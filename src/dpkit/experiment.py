@@ -1,7 +1,7 @@
 """``dpkit experiment RECIPE``: a whole experiment (record -> train -> distill -> eval -> report)
-from one recipe file, at a named size. Step kinds: record, filter, score, train,
-distill, adapt, eval, report — each takes the options of the ``dpkit`` command of
-that name.
+from one recipe file, at a named size. Step kinds (the table of :mod:`dpkit.steps`):
+record, filter, score, train, distill, adapt, eval, report — each takes the options
+of the ``dpkit`` command of that name.
 
 A recipe is YAML::
 
@@ -33,12 +33,9 @@ from pathlib import Path
 
 import yaml
 
-from dpkit.config import DpkitError, coerce, from_dict, load_recipe, merge, save_config
+from dpkit import steps
+from dpkit.config import DpkitError, coerce, load_recipe, merge, save_config
 
-KINDS = ("record", "filter", "score", "train", "distill", "adapt", "eval", "report")
-# the file whose presence means a step is done (train checks its step count; eval resumes itself)
-_DONE_MARKER = {"record": "", "filter": "", "score": "scores.json",
-                "distill": "policy/policy.json", "adapt": "policy/policy.json"}
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
@@ -142,54 +139,25 @@ class Runner:
     @staticmethod
     def _parse(item: dict) -> tuple[str, str, dict]:
         """A recipe step as (kind, name, body); one-line error on a malformed one."""
-        if len(item) != 1 or next(iter(item)) not in KINDS:
-            raise DpkitError(f"each recipe step is one of {', '.join(KINDS)}: got {list(item)}")
+        if not isinstance(item, dict) or len(item) != 1 or next(iter(item)) not in steps.RECIPE_KINDS:
+            raise DpkitError(f"each recipe step is one of {', '.join(steps.RECIPE_KINDS)}: got {item!r}")
         kind, body = next(iter(item.items()))
         return kind, body.get("name", kind), body
 
     def _output(self, kind: str, name: str) -> Path:
         """Where a step writes: OUT/<name>.zarr for a store, OUT/<name>/ for the rest."""
-        return self.out / (f"{name}.zarr" if kind in ("record", "filter") else name)
+        return self.out / (f"{name}.zarr" if steps.step(kind).store else name)
 
     def build(self, kind: str, body: dict, out: Path):
         """The step's config object, as ``dpkit <kind>`` would build it (one-line error
         on a bad one); the step's own output and earlier steps' names are resolved."""
-        if kind not in ("train", "distill", "eval"):         # the others' configs have no progress flag
-            body = {k: v for k, v in body.items() if k != "progress"}
-        if kind == "record":
-            from dpkit.record.recorder import RecordConfig
-            return from_dict(RecordConfig, {**body, "out": str(out)})
-        if kind == "score":
-            from dpkit.cli.score import Config as ScoreConfig
-            return from_dict(ScoreConfig, {**body, "data": [self.ref(d) for d in body.get("data", [])],
-                                           "out": str(out)})
-        if kind == "filter":
-            from dpkit.cli.filter import Config as FilterConfig
-            return from_dict(FilterConfig, {**body, "data": self.ref(body.get("data", "")), "out": str(out)})
-        if kind == "train":
-            from dpkit.policy.config import preset, train_preset
-            from dpkit.policy.train import TrainConfig
-            p = body.get("preset", "tiny")
-            return from_dict(TrainConfig, merge({"policy": preset(p), "train": train_preset(p)},
-                                                {**body, "data": self.ref(body.get("data", "")), "out": str(out)}))
-        if kind == "distill":
-            from dpkit.distill.config import DistillConfig
-            extra = {"data": self.ref(body["data"])} if "data" in body else {}
-            return from_dict(DistillConfig, {**body, "teacher": self.ref(body.get("teacher", "")),
-                                             "out": str(out), **extra})
-        if kind == "adapt":
-            from dpkit.adapt.run import AdaptConfig
-            extra = {k: self.ref(body[k]) for k in ("data", "prober") if body.get(k)}
-            return from_dict(AdaptConfig, {**body, "policy": self.ref(body.get("policy", "")),
-                                           "out": str(out), **extra})
-        if kind == "eval":
-            from dpkit.eval.evaluate import EvalConfig
-            return from_dict(EvalConfig, {**body, "checkpoints": [self.ref(c) for c in body.get("checkpoints", [])],
-                                          "out": str(out)})
-        from dpkit.report.report import ReportConfig
-        return from_dict(ReportConfig, {**body, "results": [self.ref(r) for r in body.get("results", [])],
-                                        "scores": [self.ref(r) for r in body.get("scores", [])],
-                                        "out": str(out)})
+        values = {**body, "out": str(out)}
+        for key in steps.step(kind).inputs:
+            if isinstance(values.get(key), list):
+                values[key] = [self.ref(v) for v in values[key]]
+            elif values.get(key):
+                values[key] = self.ref(values[key])
+        return steps.build_config(kind, values)
 
     def check(self) -> dict:
         """Build every step's config as the run would (one-line error on the first bad one);
@@ -209,43 +177,21 @@ class Runner:
         """Run one step; True when it was skipped because its output exists."""
         print(f"\n== {self.name} [{self.cfg.size}]: {kind} {name}", flush=True)
         out = self.outputs[name] = self._output(kind, name)
-        progress = body.get("progress", True)
         if kind == "train":
-            steps = int(body.get("train", {}).get("steps", 0) or 0)
+            n_steps = int(body.get("train", {}).get("steps", 0) or 0)
             seeds = coerce(tuple[int, ...], body.get("seeds", ()), "seeds")
             runs = [out / f"seed-{s}" for s in seeds] or [out]          # --seeds: OUT/seed-<s>/
-            if all(_trained(run, steps) for run in runs):
+            if all(_trained(run, n_steps) for run in runs):
                 return True
             if any((run / "train_state" / "state.json").exists() for run in runs):
                 body = {**body, "resume": str(out)}
-        if kind in _DONE_MARKER and (out / _DONE_MARKER[kind]).exists():
+        done = steps.step(kind).done
+        if (done and (out / done).exists()) or (steps.step(kind).store and out.exists()):
             return True
         cfg = self.build(kind, body, out)
-        if kind == "record":
-            from dpkit.record.recorder import record
-            record(cfg, progress=progress)
-        elif kind == "score":
-            from dpkit.cli.score import run as run_score
-            run_score(cfg)
-        elif kind == "filter":
-            from dpkit.cli.filter import run as run_filter
-            run_filter(cfg)
-        elif kind == "train":
-            from dpkit.policy.train import train
-            train(cfg)
-        elif kind == "distill":
-            from dpkit.distill.run import distill
-            distill(cfg)
-        elif kind == "adapt":
-            from dpkit.adapt.run import make_adaptive
-            make_adaptive(cfg)
-        elif kind == "eval":
-            from dpkit.eval.evaluate import evaluate
-            evaluate(cfg)      # resumes by itself
-        elif kind == "report":
-            from dpkit.report.report import write_report
-            r = write_report(cfg)
-            print(f"report: {r['html']}")
+        result = steps.run_step(kind, cfg)       # eval resumes by itself
+        if kind == "report":
+            print(f"report: {result['html']}")
         return False
 
 

@@ -39,9 +39,9 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     from dpkit.config import merge
     from dpkit.distill.config import DistillConfig
     from dpkit.distill.run import distill
-    from dpkit.eval.evaluate import EvalConfig, evaluate
-    from dpkit.policy.config import preset, train_preset
-    from dpkit.policy.train import TrainConfig, train
+    from dpkit.eval.config import EvalConfig
+    from dpkit.eval.evaluate import evaluate
+    from dpkit.policy.train import train, train_config
     from dpkit.record.recorder import RecordConfig, record
     from dpkit.report.report import ReportConfig, write_report
 
@@ -58,16 +58,14 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     data = out / "demos.zarr"
     if not data.exists():
         s = record(RecordConfig(out=str(data), expert="smooth", episodes=cfg.demos, seed=cfg.seed,
-                                workers=cfg.workers), progress=cfg.progress)
+                                workers=cfg.workers, progress=cfg.progress))
         print(f"expert success {s['successes']}/{s['attempts']}")
     times["record_s"] = time.perf_counter() - t
 
     t = stage(f"train the tiny state policy ({cfg.train_steps} steps)")
     run = out / "teacher"
-    tcfg = from_dict(TrainConfig, merge({"data": str(data), "out": str(run), "seed": cfg.seed,
-                                         "progress": cfg.progress, "policy": preset("tiny"),
-                                         "train": {**train_preset("tiny"), "steps": cfg.train_steps}},
-                                        cfg.train_overrides))
+    tcfg = train_config(merge({"data": str(data), "out": str(run), "seed": cfg.seed, "progress": cfg.progress,
+                               "preset": "tiny", "train": {"steps": cfg.train_steps}}, cfg.train_overrides))
     if not (run / "policy" / "policy.json").exists() or _steps(run) < cfg.train_steps:
         if (run / "train_state").exists():
             tcfg.resume = str(run)             # an interrupted quickstart goes on where it stopped

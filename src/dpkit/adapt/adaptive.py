@@ -8,7 +8,7 @@ chunk is due it computes a criticality c in [0, 1] and samples with
 
 Two sources of c:
 
-* ``coverage`` (the seed's §5.3.4): distance of the current (cube, EE) state to
+* ``coverage`` (docs/adaptive.md): distance of the current (cube, EE) state to
   the demonstrated states, from a :class:`CriticalityEstimator` fitted on the
   training store;
 * ``confidence`` (the seed's potential 3b): disagreement of ``probes`` cheap

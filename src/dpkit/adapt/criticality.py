@@ -1,6 +1,6 @@
 """Criticality: how far the current situation lies from what the demonstrations covered.
 
-The seed's "derived potential" (§5.3.4): near regions the demonstrations never
+The reference thesis's "derived potential" (docs/adaptive.md): near regions the demonstrations never
 visited, act carefully. dpkit fits, from a store, the set of demonstrated states
 s = (cube x, cube y, EE x - cube x, EE y - cube y) and scores a state by its distance
 to the nearest demonstrated one (a KD-tree; ~20 us per query). The distance is

@@ -11,7 +11,8 @@ from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
 from dpkit.adapt.criticality import CriticalityEstimator
 from dpkit.config import DpkitError, from_dict, save_config
 from dpkit.data.store import EpisodeStore
-from dpkit.policy.checkpoint import read_meta, resolve, write_dir_atomically
+from dpkit.policy.base import Policy
+from dpkit.policy.checkpoint import POLICY_SCHEMA, read_meta, resolve, write_dir_atomically
 
 
 @dataclass
@@ -51,8 +52,7 @@ def make_adaptive(cfg: AdaptConfig) -> dict:
         fit_seconds = time.perf_counter() - t
     new_meta = {k: v for k, v in meta.items() if k not in ("format", "schema_version")}
     new_meta.update({"kind": "adaptive", "base": str(base), "prober": str(resolve(cfg.prober)) if cfg.prober else "",
-                     "adaptive": asdict(cfg.adaptive), "default_steps": cfg.adaptive.base_steps})
-    from dpkit.policy.checkpoint import POLICY_SCHEMA
+                     "adaptive": asdict(cfg.adaptive)})
     files["policy.json"] = {"format": "dpkit-policy", "schema_version": POLICY_SCHEMA, **new_meta}
     write_dir_atomically(out, files)
     if cfg.adaptive.source == "coverage":
@@ -61,11 +61,10 @@ def make_adaptive(cfg: AdaptConfig) -> dict:
     return {"out": str(out), "fit_seconds": fit_seconds}
 
 
-def load_adaptive(path: Path, meta: dict) -> AdaptivePolicy:
-    from dpkit.policy.diffusion_policy import load_policy
+def load_adaptive(path: Path, meta: dict, base: Policy, prober: Policy | None = None) -> AdaptivePolicy:
+    """The adaptive policy saved at ``path`` around already-loaded ``base`` (and
+    ``prober``) policies: :func:`dpkit.factory.load_policy` loads them first."""
     acfg = from_dict(AdaptiveConfig, meta["adaptive"])
-    base = load_policy(meta["base"])
-    prober = load_policy(meta["prober"]) if meta.get("prober") else None
     est = CriticalityEstimator.load(path) if acfg.source == "coverage" else None
     pol = AdaptivePolicy(base, acfg, estimator=est, prober=prober)
     pol.meta = dict(meta)

@@ -4,12 +4,13 @@ Any gymnasium env: --env-id ID [--env-module M] and the gym.* mapping (docs/gene
 
 from __future__ import annotations
 
-from dpkit.eval.evaluate import EvalConfig, evaluate
+from dpkit.eval.config import EvalConfig
+from dpkit.eval.evaluate import evaluate
 
 Config = EvalConfig
 POSITIONAL = "checkpoints"
 ALIASES = {"env": "variant", "env_id": "gym.env_id", "env_module": "gym.env_module"}
-USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--env push|time-critical] " \
+USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--sampler NAME] [--env push|time-critical] " \
         "[--workers W] [--group G] [--seed S] [--vary SET|KEY=VALUE[,...]] " \
         "[--env-id GYM_ID [--env-module M] [--gym.obs.KEY SOURCE ...]]"
 

@@ -9,50 +9,22 @@ the source's attributes, adds a ``filtered`` note (source, score, dropped episod
 indices, config) and a per-episode ``source_episode`` index, and gets
 ``filter_config.yaml`` beside its data. ``--drop-start-box x_min,x_max,y_min,y_max``
 (metres) also drops every episode whose cube starts inside that box: a store with a
-gap in its start region (issue 7's thinned store); the two options combine.
+gap in its start region (the thinned store of docs/adaptive.md); the two options combine.
 """
 
 from __future__ import annotations
 
-import os
-from dataclasses import dataclass
-
-from dpkit.config import DpkitError, save_config
-from dpkit.data.filtering import filter_store
-from dpkit.data.quality import SCORES, QualityConfig, score_store
+from dpkit.data.quality import SCORES, FilterConfig, filter_command
 
 USAGE = ("DATA.zarr [--drop-worst 10%|0.1|N --by smoothness|coverage|diversity|error_handling] "
          "[--drop-start-box X0,X1,Y0,Y1] --out NEW.zarr")
 POSITIONAL = "data"
+Config = FilterConfig
 
 
-@dataclass
-class Config(QualityConfig):
-    """Write a new store without the worst episodes by one data-quality score."""
-
-    data: str = ""
-    out: str = ""
-    drop_worst: str = ""
-    by: str = "smoothness"
-    drop_start_box: tuple[float, float, float, float] | None = None
-
-    def validate(self) -> None:
-        super().validate()
-        if not self.data:
-            raise DpkitError("filter needs a source store: dpkit filter DATA.zarr --drop-worst 10% --out NEW.zarr")
-        if not self.out:
-            raise DpkitError("filter needs --out NEW.zarr")
-        if not self.drop_worst and self.drop_start_box is None:
-            raise DpkitError("filter needs --drop-worst (e.g. 10%, 0.1 or 10) or --drop-start-box X0,X1,Y0,Y1")
-        if self.by not in SCORES:
-            raise DpkitError(f"--by '{self.by}' is not one of {', '.join(SCORES)}")
-
-
-def run(cfg: Config) -> int:
-    summary = filter_store(cfg.data, cfg.out, cfg.by, cfg.drop_worst, cfg, start_box=cfg.drop_start_box)
-    save_config(cfg, os.path.join(cfg.out, "filter_config.yaml"))
-    after = score_store(cfg.out, cfg).dataset
-    before = summary["scores_before"]
+def run(cfg: FilterConfig) -> int:
+    summary = filter_command(cfg)
+    before, after = summary["scores_before"], summary["scores_after"]
     why = []
     if cfg.drop_worst:
         why.append(f"by {cfg.by}")

@@ -2,7 +2,8 @@
 
 Each sub-command lives in ``dpkit.cli.<name>`` and defines ``Config`` (a dataclass),
 optionally ``POSITIONAL`` (the field collecting bare arguments), ``ALIASES``,
-``base(argv)`` (preset defaults below the user's values) and ``run(cfg)``.
+``base(argv)`` (preset defaults below the user's values), ``build(mapping)`` (the
+config from the parsed values, where they depend on each other) and ``run(cfg)``.
 Errors caused by the input are printed as one line, exit code 2.
 """
 
@@ -12,23 +13,9 @@ import importlib
 import sys
 
 from dpkit.config import DpkitError, help_text, parse_args
+from dpkit.steps import STEPS
 
-COMMANDS = {
-    "record": "run demonstrations (scripted expert or teleop) into a zarr store",
-    "record-gym": "record a scripted expert in any gymnasium env into a zarr store",
-    "info": "episodes, steps, keys and recording settings of a store",
-    "score": "data-quality scores of stores (JSON + 4-panel figure)",
-    "filter": "write a new store without the worst episodes",
-    "train": "train a diffusion policy",
-    "distill": "distill a trained policy to few denoising steps",
-    "adapt": "wrap a policy into criticality-adaptive inference (steps and speed)",
-    "eval": "closed-loop evaluation of policies",
-    "report": "Markdown + HTML report comparing evaluation results",
-    "quickstart": "the whole chain on a small default, end to end",
-    "experiment": "run an experiment recipe (record -> train -> distill -> eval -> report)",
-    "import": "import episodes from .npz folders or LeRobot datasets",
-    "export": "export a store to another format",
-}
+COMMANDS = {name: step.help for name, step in STEPS.items()}     # the table of dpkit.steps
 
 USAGE = "usage: dpkit <command> [options]   (dpkit <command> --help for its options)"
 
@@ -76,11 +63,13 @@ def main(argv: list[str] | None = None) -> None:
             print(doc.splitlines()[0])
         print("\noptions (dotted names reach nested fields; --config FILE reads a YAML/JSON recipe):")
         print("\n".join(help_text(mod.Config)))
+        for alias, field in (getattr(mod, "ALIASES", None) or {}).items():
+            print(f"  --{alias:<28} same as --{field}")
         sys.exit(0)
     try:
         base = mod.base(rest) if hasattr(mod, "base") else None
         cfg = parse_args(mod.Config, rest, positional=getattr(mod, "POSITIONAL", None),
-                         aliases=getattr(mod, "ALIASES", None), base=base)
+                         aliases=getattr(mod, "ALIASES", None), base=base, build=getattr(mod, "build", None))
         code = mod.run(cfg)
     except DpkitError as exc:
         print(f"dpkit {name}: error: {exc}", file=sys.stderr)

@@ -13,7 +13,7 @@ USAGE = "--out DATA.zarr [--expert smooth|grid|fast|teleop-sliders|teleop-mouse]
 
 
 def base(argv: list[str]) -> dict | None:
-    """``--variant time-critical`` switches the env defaults to the seed's §5.5.5 task."""
+    """``--variant time-critical`` switches the env defaults to time-critical task (docs/design.md)."""
     joined = " ".join(argv)
     if "--variant time-critical" in joined or "--variant=time-critical" in joined:
         return TIME_CRITICAL_BASE

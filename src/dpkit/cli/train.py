@@ -4,34 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dpkit.config import DpkitError, load_recipe, merge
-from dpkit.policy.config import preset, train_preset
-from dpkit.policy.train import TrainConfig, train
+from dpkit.policy.train import ALIASES, TrainConfig, train, train_config
 
 Config = TrainConfig
+build = train_config          # the preset (or the resumed run's config) below the given values
 USAGE = "--data DATA.zarr --out DIR [--preset tiny|chi2023] [--obs state|rgb|seg[,wrist]] [--seed S] " \
         "[--seeds 0,1,2] [--train.steps N] [--resume DIR]"
-
-
-def _flag(argv: list[str], name: str) -> str | None:
-    for i, tok in enumerate(argv):
-        if tok == f"--{name}" and i + 1 < len(argv):
-            return argv[i + 1]
-        if tok.startswith(f"--{name}="):
-            return tok.split("=", 1)[1]
-    return None
-
-
-def base(argv: list[str]) -> dict:
-    """The preset's sizes; with --resume, the run's saved config (the CLI may extend steps)."""
-    resume = _flag(argv, "resume")
-    if resume:
-        saved = Path(resume) / "train_config.yaml"
-        if not saved.is_file():
-            raise DpkitError(f"nothing to resume in {resume} (no train_config.yaml)")
-        return merge(load_recipe(saved), {"resume": resume})
-    name = _flag(argv, "preset") or "tiny"
-    return {"policy": preset(name), "train": train_preset(name)}
 
 
 def run(cfg: TrainConfig) -> int:

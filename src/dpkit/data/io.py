@@ -23,6 +23,7 @@ import numpy as np
 
 from dpkit.config import DpkitError
 from dpkit.data.store import EpisodeStore
+from dpkit.envs.config import IMAGE_KEYS
 
 DATASET_JSON = "dataset.json"
 NOT_OBSERVATIONS = {"reward", "rewards", "done", "dones", "terminated", "truncated", "terminal", "timeout",
@@ -30,7 +31,6 @@ NOT_OBSERVATIONS = {"reward", "rewards", "done", "dones", "terminated", "truncat
                     "task_index"}
 _STORE_OWN = ("schema_version", "format")
 PUSH_CUBE_LOWDIM = ("ee_pos", "cube_pose", "joints")
-PUSH_CUBE_IMAGES = ("rgb", "seg", "wrist")
 
 
 def is_image(arr: np.ndarray) -> bool:
@@ -67,7 +67,7 @@ def store_keys(store: EpisodeStore) -> tuple[dict, str]:
         return {"lowdim": list(declared.get("lowdim", [])), "image": list(declared.get("image", []))}, action
     if attrs.get("env_config"):                  # a push-cube recording (docs/store-schema.md)
         return ({"lowdim": [k for k in PUSH_CUBE_LOWDIM if k in store.keys],
-                 "image": [k for k in PUSH_CUBE_IMAGES if k in store.keys]}, action)
+                 "image": [k for k in IMAGE_KEYS if k in store.keys]}, action)
     shapes = {k: np.empty((1, *store.array(k).shape[1:]), store.array(k).dtype) for k in store.keys}
     return declare_keys(shapes, action=action)["observation_keys"], action
 

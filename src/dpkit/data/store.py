@@ -1,4 +1,4 @@
-"""The episode store: one continuous zarr array per modality plus episode ends (SPEC §3).
+"""The episode store: one continuous zarr array per modality plus episode ends (docs/store-schema.md).
 
 Layout (zarr v3, a directory)::
 

@@ -1,4 +1,4 @@
-"""Configuration of distillation (SPEC §6)."""
+"""Configuration of distillation (docs/distillation.md)."""
 
 from __future__ import annotations
 

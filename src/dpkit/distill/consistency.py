@@ -9,9 +9,9 @@ target f_ema(z_{t_n}). The boundary f(z, t_0) = x at the clean end is built in:
     f(z, t) = c_skip(s) * z / alpha_t + c_out(s) * F_theta(z, t),  s = sigma_t / alpha_t,
     c_skip = sd^2 / ((s - s_0)^2 + sd^2),   c_out = sd (s - s_0) / sqrt(sd^2 + s^2)
 
-(EDM/CM coefficients with the VE noise level s of the VP sample; F is the U-Net).
-Sampling: x0 = f(z_T, T) in one step; with k steps, re-noise x0 to the next time
-of the trailing k-grid and apply f again.
+(EDM/CM coefficients with the VE noise level s of the VP sample; F is the U-Net;
+:func:`dpkit.policy.samplers.consistency_fn`). The student samples with the
+``consistency`` sampler of :mod:`dpkit.policy.samplers`.
 """
 
 from __future__ import annotations
@@ -23,22 +23,7 @@ import torch
 from dpkit.distill.config import DistillConfig
 from dpkit.distill.core import frozen_copy, noised, run_stage
 from dpkit.policy.diffusion import DiffusionModel
-from dpkit.policy.diffusion_policy import DiffusionPolicy
-
-
-def consistency_fn(model: DiffusionModel, z: torch.Tensor, t: torch.Tensor, cond: torch.Tensor,
-                   sigma_data: float, unet=None) -> torch.Tensor:
-    unet = unet or model.unet
-    a = model._bcast(model.alpha_bar(t), z)
-    alpha, sigma = a.sqrt(), (1 - a).sqrt()
-    s = sigma / alpha
-    a0 = model.alpha_bar(0)
-    s0 = ((1 - a0) / a0).sqrt()
-    sd2 = sigma_data ** 2
-    # c_skip / alpha written without the huge 1/alpha at high noise.
-    k_skip = sd2 * alpha / (((sigma - s0 * alpha) ** 2) + sd2 * alpha ** 2)
-    c_out = sigma_data * (s - s0) / (sd2 + s ** 2).sqrt()
-    return k_skip * z + c_out * unet(z, t, cond)
+from dpkit.policy.samplers import consistency_fn
 
 
 def consistency_grid(model: DiffusionModel, points: int) -> torch.Tensor:
@@ -52,6 +37,7 @@ def consistency_distill(teacher: DiffusionModel, batches, iters: int, cfg: Disti
     student = copy.deepcopy(teacher)
     student.cfg = copy.deepcopy(teacher.cfg)
     student.cfg.diffusion.prediction_type = "sample"
+    student.cfg.diffusion.sigma_data = cfg.sigma_data     # part of the parametrisation, like the above
     for p in student.parameters():
         p.requires_grad_(True)
     target = frozen_copy(student)
@@ -84,28 +70,4 @@ def consistency_distill(teacher: DiffusionModel, batches, iters: int, cfg: Disti
                      "consistency", cfg.progress, after_step=ema_update, ema=cfg.ema,
                      lr_schedule=cfg.lr_schedule)
     log(f"  consistency: {iters} iterations on a {len(grid)}-point grid, loss {loss:.6f}")
-    student.cfg.diffusion.inference_steps = cfg.cd_steps
     return student, [{"stage": 0, "iterations": iters, "grid": len(grid), "loss": loss}]
-
-
-class ConsistencyPolicy(DiffusionPolicy):
-    """A consistency student behind the common policy interface."""
-
-    def _sample(self, cond, steps, sampler, generators):
-        model = self.model
-        sd = float(self.meta.get("sigma_data", 0.5))
-        times = model.grid(int(steps))
-        x = model.initial_noise(cond.shape[0], generators)
-        x0 = None
-        for k, t in enumerate(times):
-            tt = torch.full((x.shape[0],), t, dtype=torch.long)
-            if k > 0:        # re-noise the previous estimate to time t
-                a = model.alpha_bar(t)
-                noise = model.initial_noise(cond.shape[0], generators)
-                x = a.sqrt() * x0 + (1 - a).sqrt() * noise
-            x0 = consistency_fn(model, x, tt, cond, sd).clamp(-1.0, 1.0)
-        return x0
-
-    def nfe(self, steps: int) -> int:
-        return int(steps)
-

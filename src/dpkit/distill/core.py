@@ -16,14 +16,11 @@ from typing import Callable
 import numpy as np
 import torch
 
+from dpkit import seeding
 from dpkit.policy.diffusion import DiffusionModel
 
 Batch = tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]
 BatchFn = Callable[[int, torch.Generator], Batch]
-
-
-def step_generator(seed: int, stage: int, step: int) -> torch.Generator:
-    return torch.Generator().manual_seed(int(np.random.SeedSequence([seed, stage, step]).generate_state(1)[0]))
 
 
 def store_batches(data, normalizer, batch_size: int, seed: int) -> tuple[BatchFn, int]:
@@ -103,7 +100,7 @@ def run_stage(student: DiffusionModel, loss_fn, batches: BatchFn, iterations: in
     losses = []
     bar = tqdm(range(iterations), desc=desc, unit="it", disable=not progress, leave=False)
     for step in bar:
-        g = step_generator(seed, stage, step)
+        g = seeding.generator(seed, stage, step)
         images, low, actions = batches(step, g)
         loss = loss_fn(images, low, actions, g)
         opt.zero_grad(set_to_none=True)

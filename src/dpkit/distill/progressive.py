@@ -1,4 +1,4 @@
-"""Progressive distillation (Salimans & Ho 2022; the seed's "3a-1", §5.5.1).
+"""Progressive distillation (Salimans & Ho 2022; the thesis's "3a-1", docs/distillation.md).
 
 Each stage halves the number of sampling steps: a student with N steps learns to
 do in one DDIM step what the current teacher does in two. For a student step
@@ -8,7 +8,7 @@ lands on z'' exactly when it predicts
 
     x~ = (z'' - (sigma''/sigma) z_t) / (alpha'' - (sigma''/sigma) alpha)     (S&H eq. 8)
 
-which is its regression target, weighted by one of V1-V4 (seed §5.5.1.3).
+which is its regression target, weighted by one of V1-V4 (docs/design.md).
 
 An eps-prediction teacher (dpkit's default) is distilled into a sample-space (or
 v-space) student this way: the student starts as a copy of the teacher's weights
@@ -67,7 +67,7 @@ def two_step_target(teacher: DiffusionModel, cond: torch.Tensor, z: torch.Tensor
 def weighted_loss(student: DiffusionModel, out: torch.Tensor, z: torch.Tensor, t: torch.Tensor,
                   x_target: torch.Tensor, x0_data: torch.Tensor, noise: torch.Tensor, cfg: DistillConfig,
                   prediction_type: str) -> torch.Tensor:
-    """V1-V4 of the seed (§5.5.1.3) on a student output ``out`` at (z, t)."""
+    """V1-V4 (docs/design.md) on a student output ``out`` at (z, t)."""
     x_hat = student.to_x0(out, z, t, prediction_type)
     a = student._bcast(student.alpha_bar(t), z)
     snr = a / (1 - a)
@@ -89,7 +89,6 @@ def weighted_loss(student: DiffusionModel, out: torch.Tensor, z: torch.Tensor, t
 def make_student(teacher: DiffusionModel, prediction_type: str, final_tanh: bool) -> DiffusionModel:
     cfg = copy.deepcopy(teacher.cfg)
     cfg.diffusion.prediction_type = prediction_type
-    cfg.diffusion.sampler = "ddim_grid"
     cfg.unet.final_tanh = final_tanh and prediction_type == "sample"
     student = DiffusionModel(cfg, teacher.encoder.lowdim_dim, teacher.action_dim)
     student.load_state_dict(teacher.state_dict())

@@ -1,4 +1,4 @@
-"""``dpkit distill``: load a teacher, run a method, save the student (SPEC §6).
+"""``dpkit distill``: load a teacher, run a method, save the student (docs/distillation.md).
 
 Every student records its method, stage log, distillation time (wall seconds of
 the distillation itself) and final loss in its checkpoint, beside the teacher's
@@ -16,38 +16,55 @@ import torch
 from dpkit.config import DpkitError, save_config, to_dict
 from dpkit.data.store import EpisodeStore
 from dpkit.distill.config import DistillConfig
-from dpkit.distill.consistency import ConsistencyPolicy, consistency_distill
+from dpkit.distill.consistency import consistency_distill
 from dpkit.distill.core import store_batches
 from dpkit.distill.progressive import progressive
 from dpkit.distill.temperature import temperature_distill, temperature_schedule
 from dpkit.policy.checkpoint import git_commit, resolve
 from dpkit.policy.dataset import PolicyData
-from dpkit.policy.diffusion_policy import DiffusionPolicy, load_policy
+from dpkit.policy.diffusion_policy import DiffusionPolicy, load_diffusion_policy
 from dpkit.provenance import versions
+
+
+def student_sampling(cfg: DistillConfig) -> tuple[str, int]:
+    """How a student of ``cfg.method`` samples by default: (sampler name, steps)."""
+    if cfg.method == "progressive":
+        return "ddim_grid", cfg.final_steps
+    if cfg.method in ("temperature", "staged"):
+        return "ddim_grid", cfg.eval_steps
+    return "consistency", cfg.cd_steps
+
+
+def set_sampling(model, sampler: str, steps: int) -> None:
+    """Write a student's sampler and default steps into its config: the one place a
+    policy keeps them (:mod:`dpkit.policy.samplers`)."""
+    model.cfg.diffusion.sampler = sampler
+    model.cfg.diffusion.inference_steps = int(steps)
 
 
 def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: DistillConfig, log=print,
                   on_stage=None):
-    """Run ``cfg.method`` on the teacher's model; returns (student model, stage records, kind, steps)."""
+    """Run ``cfg.method`` on the teacher's model; returns (student model, stage records),
+    the student's config naming how it samples."""
     iters = cfg.steps_per_stage or max(1, int(round(cfg.epochs_per_stage * cfg.epochs_scale * per_epoch)))
     model = teacher.model
     if cfg.method == "progressive":
         student, records = progressive(model, batches, iters, cfg, log, on_stage=on_stage)
-        return student, records, "diffusion", cfg.final_steps, "ddim_grid"
-    if cfg.method in ("temperature", "staged"):
+    elif cfg.method in ("temperature", "staged"):
         stages = temperature_schedule(cfg, iters) if cfg.method == "temperature" else cfg.schedule
         student, records = temperature_distill(model, batches, stages, per_epoch, cfg, log)
-        return student, records, "diffusion", cfg.eval_steps, "ddim_grid"
-    student, records = consistency_distill(model, batches, iters, cfg, log)
-    return student, records, "consistency", cfg.cd_steps, "consistency"
+    else:
+        student, records = consistency_distill(model, batches, iters, cfg, log)
+    set_sampling(student, *student_sampling(cfg))
+    return student, records
 
 
 def distill(cfg: DistillConfig) -> dict:
     cfg.validate()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    teacher = load_policy(cfg.teacher)
-    if not isinstance(teacher, DiffusionPolicy) or teacher.meta.get("kind") == "consistency":
+    teacher = load_diffusion_policy(cfg.teacher)
+    if teacher.sampler == "consistency":
         raise DpkitError("the teacher must be a diffusion policy (not a consistency student)")
     data_path = cfg.data or (teacher.meta.get("dataset") or {}).get("path")
     if not data_path or not Path(data_path).exists():
@@ -62,10 +79,9 @@ def distill(cfg: DistillConfig) -> dict:
     t0 = time.perf_counter()
     history: list[dict] = []
 
-    def student_meta(kind, sampler, steps, records, seconds):
+    def student_meta(records, seconds):
         meta = copy.deepcopy(teacher.meta)
-        meta.update({"kind": kind, "sampler": sampler, "default_steps": steps, "git_commit": git_commit(),
-                     "versions": versions(), "sigma_data": cfg.sigma_data,
+        meta.update({"git_commit": git_commit(), "versions": versions(),
                      "distillation": {"method": cfg.method, "seconds": seconds, "final_loss": records[-1]["loss"],
                                       "stages": records, "teacher": str(resolve(cfg.teacher)),
                                       "teacher_train_seconds": teacher.meta.get("train_seconds"),
@@ -75,20 +91,19 @@ def distill(cfg: DistillConfig) -> dict:
     def on_stage(model, steps, record):
         # Every stage of a progressive chain is a student of its own (e.g. the 2-step one).
         history.append(record)
-        meta = student_meta("diffusion", "ddim_grid", steps, list(history), time.perf_counter() - t0)
-        DiffusionPolicy(model.cfg, model, teacher.normalizer, meta).save(out / f"steps-{steps}")
+        snapshot = copy.deepcopy(model)
+        set_sampling(snapshot, "ddim_grid", steps)
+        meta = student_meta(list(history), time.perf_counter() - t0)
+        DiffusionPolicy(snapshot.cfg, snapshot, teacher.normalizer, meta).save(out / f"steps-{steps}")
 
-    student_model, records, kind, steps, sampler = distill_model(teacher, batches, per_epoch, cfg,
-                                                                 on_stage=on_stage)
+    student_model, records = distill_model(teacher, batches, per_epoch, cfg, on_stage=on_stage)
     seconds = time.perf_counter() - t0
-    meta = student_meta(kind, sampler, steps, records, seconds)
-    cls = ConsistencyPolicy if kind == "consistency" else DiffusionPolicy
-    student = cls(student_model.cfg, student_model, teacher.normalizer, meta)
+    student = DiffusionPolicy(student_model.cfg, student_model, teacher.normalizer, student_meta(records, seconds))
     student.save(out / "policy")
     save_config(cfg, out / "distill_config.yaml")
     share = None
     if teacher.meta.get("train_seconds"):
         share = 100.0 * seconds / float(teacher.meta["train_seconds"])
     return {"out": str(out / "policy"), "method": cfg.method, "seconds": seconds,
-            "final_loss": records[-1]["loss"], "default_steps": steps, "stages": records,
+            "final_loss": records[-1]["loss"], "default_steps": student.default_steps, "stages": records,
             "percent_of_teacher_training": share}

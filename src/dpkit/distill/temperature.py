@@ -1,4 +1,4 @@
-"""Temperature-scaled distillation (the seed's "3a-2", §5.5.2) and its staged form ("3a-3").
+"""Temperature-scaled distillation (the thesis's "3a-2", docs/distillation.md) and its staged form ("3a-3").
 
 The student is a copy of the teacher in eps space; each stage fine-tunes it on
 
@@ -65,5 +65,4 @@ def temperature_distill(teacher: DiffusionModel, batches, stages: list[StageConf
                         "iterations": iters, "lr": stage.lr, "loss": loss})
         log(f"  stage {s}: T={tau:g}, {stage.num_train_timesteps} timesteps, {iters} iterations, loss {loss:.5f}")
         current = frozen_copy(student)
-    student.cfg.diffusion.inference_steps = cfg.eval_steps
     return student, records

@@ -1,4 +1,4 @@
-"""Configuration of the push-cube task (SPEC §2)."""
+"""Configuration of the push-cube task (docs/design.md, the task)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from dpkit.config import DpkitError
 from dpkit.envs.vary import parse as parse_vary
 
-OBS_MODES = ("state", "rgb", "seg", "wrist")
+IMAGE_KEYS = ("rgb", "seg", "wrist")          # the push-cube cameras: the one list dpkit keeps of them
+OBS_MODES = ("state",) + IMAGE_KEYS
 ACTION_MODES = ("ee_abs", "ee_rel", "joints")
 LATENCY_MODES = ("none", "measured", "fixed")
-IMAGE_KEYS = ("rgb", "seg", "wrist")
 SEG_COLORS = ("object", "class")
 
 
@@ -65,7 +65,7 @@ class PushCubeConfig:
     distractor_xy: tuple[float, float] = (0.55, 0.30)
     distractor_size: float = 0.04
     distractor_color: tuple[float, float, float] = (0.15, 0.35, 0.9)
-    # Segmentation colours: "object" draws each object in its own colour (SPEC §2, so a
+    # Segmentation colours: "object" draws each object in its own colour (docs/design.md, so a
     # varied cube colour is also the cube's segmentation colour); "class" draws each
     # object in its default-task colour whatever the episode's appearance, as a
     # segmentation model that labels object classes would (docs/generalisation.md).
@@ -120,7 +120,7 @@ class PushCubeConfig:
 
 
 def time_critical_config(**overrides) -> PushCubeConfig:
-    """The seed's time-critical variant (§5.5.5): 5 s of simulated time,
+    """The time-critical variant of the task (docs/design.md): 5 s of simulated time,
     joint-angle actions, policy latency charged to the clock."""
     base = dict(time_limit_s=5.0, action_mode="joints", latency="measured")
     base.update(overrides)

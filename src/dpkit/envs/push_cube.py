@@ -12,7 +12,7 @@ Two things go beyond the plain Gymnasium contract, both for closed-loop control:
   only 2 of every 8 steps, and a 96x96 frame costs about 18 ms on a CPU.
 * ``advance(seconds)``: the world goes on for ``seconds`` while the robot holds its
   last command. The time-critical runner charges each policy call's latency this
-  way, so a slow policy loses simulated time (SPEC §2).
+  way, so a slow policy loses simulated time (docs/design.md, the task).
 
 With ``cfg.vary`` set, every reset draws the episode's variation (cube size, colours,
 light, camera, distractor; :mod:`dpkit.envs.vary`) from its seed: ``env.cfg`` is then

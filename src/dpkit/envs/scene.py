@@ -61,7 +61,7 @@ class Cameras:
         self.view = c.computeViewMatrix(list(cfg.camera_eye), list(cfg.camera_target), [0, 0, 1])
         self.proj = c.computeProjectionMatrixFOV(cfg.camera_fov, 1.0, 0.05, 4.0)
         self.wrist_proj = c.computeProjectionMatrixFOV(75.0, 1.0, 0.01, 2.0)
-        # Segmentation colours keep each object's primary colour (SPEC §2): the episode's
+        # Segmentation colours keep each object's primary colour (docs/design.md): the episode's
         # own colours, or with seg_colors="class" the default task's, whatever was drawn.
         lut = {-1: BACKGROUND_SEG_COLOR, robot_uid: ROBOT_SEG_COLOR}
         src = PushCubeConfig() if cfg.seg_colors == "class" else cfg

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from dpkit.envs.config import PushCubeConfig  # noqa: E402
-from dpkit.eval.stats import read_episodes  # noqa: E402
+from dpkit.eval.episodes import read_episodes  # noqa: E402
 
 
 def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:

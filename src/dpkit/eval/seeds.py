@@ -14,7 +14,7 @@ import math
 import re
 from pathlib import Path
 
-from dpkit.eval.stats import wilson_interval
+from dpkit.stats import wilson_interval
 
 SEED_DIR = re.compile(r"^seed-(\d+)$")
 SEED_TOKEN = re.compile(r"(^|[-_./])seed-(\d+)(?=$|[-_./ (@])")

@@ -21,7 +21,8 @@ from safetensors.torch import load_file, save_file
 
 from dpkit.config import DpkitError
 
-POLICY_SCHEMA = 1
+POLICY_SCHEMA = 2
+READABLE_SCHEMAS = (1, 2)
 WEIGHTS = "policy.safetensors"
 META = "policy.json"
 
@@ -86,10 +87,48 @@ def read_meta(path: str | Path) -> dict:
     except (OSError, ValueError) as exc:
         raise DpkitError(f"cannot read {p / META}: {exc}") from None
     version = meta.get("schema_version")
-    if meta.get("format") != "dpkit-policy" or version != POLICY_SCHEMA:
+    if meta.get("format") != "dpkit-policy" or version not in READABLE_SCHEMAS:
         raise DpkitError(f"checkpoint {p} has schema version {version!r} (format {meta.get('format')!r}); "
-                         f"this dpkit reads dpkit-policy version {POLICY_SCHEMA}")
+                         f"this dpkit reads dpkit-policy versions {', '.join(map(str, READABLE_SCHEMAS))}")
+    return upgrade_meta(meta)
+
+
+def upgrade_meta(meta: dict) -> dict:
+    """A version-1 checkpoint's JSON in the version-2 layout.
+
+    Version 1 kept how a policy samples in two places: ``sampler`` and ``default_steps``
+    beside the config (they won over ``policy_config.diffusion``), consistency students
+    as their own ``kind`` with ``sigma_data`` at the top. Version 2 keeps all of it in
+    ``policy_config.diffusion`` (sampler, inference_steps, sigma_data), and every
+    diffusion policy, teacher or student, has kind ``diffusion``. An adaptive
+    checkpoint's copies of its base's values are dropped (its steps are its own
+    ``adaptive`` config)."""
+    if meta.get("schema_version") != 1:
+        return meta
+    meta = dict(meta)
+    sampler, steps, sigma = meta.pop("sampler", None), meta.pop("default_steps", None), meta.pop("sigma_data", None)
+    if meta.get("kind") == "consistency":
+        meta["kind"], sampler = "diffusion", "consistency"
+    if meta.get("kind", "diffusion") == "diffusion" and "policy_config" in meta:
+        cfg = dict(meta["policy_config"])
+        diffusion = dict(cfg.get("diffusion") or {})
+        for key, value in (("sampler", sampler), ("inference_steps", steps), ("sigma_data", sigma)):
+            if value is not None:
+                diffusion[key] = value
+        meta["policy_config"] = {**cfg, "diffusion": diffusion}
+    meta["schema_version"] = POLICY_SCHEMA
+    meta["upgraded_from_schema"] = 1
     return meta
+
+
+def sampling_of(meta: dict) -> tuple[str | None, int | None]:
+    """(sampler, default steps) of a checkpoint's JSON (as :func:`read_meta` returns it):
+    its config's; an adaptive policy's steps are its own ``base_steps``."""
+    diffusion = (meta.get("policy_config") or {}).get("diffusion") or {}
+    steps = diffusion.get("inference_steps")
+    if meta.get("kind") == "adaptive":
+        steps = (meta.get("adaptive") or {}).get("base_steps", steps)
+    return diffusion.get("sampler"), steps
 
 
 def read_weights(path: str | Path, file: str = WEIGHTS) -> dict[str, torch.Tensor]:

@@ -1,14 +1,15 @@
-"""Configuration of the diffusion policy: inputs, network sizes, diffusion (SPEC §5)."""
+"""Configuration of the diffusion policy: inputs, network sizes, diffusion (docs/policy.md)."""
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 from dpkit.config import DpkitError
+from dpkit.envs.config import IMAGE_KEYS
+from dpkit.policy.samplers import sampler_names
 
 PREDICTION_TYPES = ("epsilon", "sample", "v_prediction")
-SAMPLERS = ("ddpm", "ddim", "dpmsolver", "ddim_grid")
-IMAGE_OBS = ("rgb", "seg", "wrist")
 
 
 @dataclass
@@ -33,7 +34,7 @@ class UNetConfig:
     kernel_size: int = 5
     n_groups: int = 8
     step_embed_dim: int = 128
-    final_tanh: bool = False         # bound the output, for sample prediction (seed §5.5.1.4)
+    final_tanh: bool = False         # bound the output, for sample prediction (docs/design.md, distillation)
 
 
 @dataclass
@@ -42,8 +43,11 @@ class DiffusionConfig:
     beta_schedule: str = "squaredcos_cap_v2"
     clip_sample: bool = True
     prediction_type: str = "epsilon"
+    # How the policy samples when a call does not say: a name of dpkit.policy.samplers and
+    # the number of steps K. Distillation writes its student's here (and nowhere else).
     sampler: str = "ddim"
-    inference_steps: int = 10        # K used when a call does not say
+    inference_steps: int = 10
+    sigma_data: float = 0.5          # the consistency sampler's data scale (Song et al. 2023)
 
 
 @dataclass
@@ -75,16 +79,18 @@ class PolicyConfig:
                 raise DpkitError("the policy needs at least one low-dimensional input (policy.lowdim_inputs)")
         else:
             for o in self.obs:
-                if o not in ("state",) + IMAGE_OBS:
-                    raise DpkitError(f"unknown observation group '{o}' (known: state, {', '.join(IMAGE_OBS)}; "
+                if o not in ("state",) + IMAGE_KEYS:
+                    raise DpkitError(f"unknown observation group '{o}' (known: state, {', '.join(IMAGE_KEYS)}; "
                                      f"other stores declare their keys, docs/store-schema.md)")
         if not self.obs and not self.generic:
             raise DpkitError("the policy needs at least one observation group")
         if self.diffusion.prediction_type not in PREDICTION_TYPES:
             raise DpkitError(f"unknown prediction type '{self.diffusion.prediction_type}' "
                              f"(known: {', '.join(PREDICTION_TYPES)})")
-        if self.diffusion.sampler not in SAMPLERS:
-            raise DpkitError(f"unknown sampler '{self.diffusion.sampler}' (known: {', '.join(SAMPLERS)})")
+        if self.diffusion.sampler not in sampler_names():
+            raise DpkitError(f"unknown sampler '{self.diffusion.sampler}' (known: {', '.join(sampler_names())})")
+        if self.diffusion.inference_steps < 1:
+            raise DpkitError("diffusion.inference_steps must be positive")
         if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
             raise DpkitError("n_action_steps must fit in the horizon after the observation steps")
         if self.horizon % (2 ** (len(self.unet.down_dims) - 1)):
@@ -99,7 +105,7 @@ class PolicyConfig:
     def image_keys(self) -> tuple[str, ...]:
         if self.generic:
             return tuple(self.image_inputs)
-        return tuple(k for k in IMAGE_OBS if k in self.obs)
+        return tuple(k for k in IMAGE_KEYS if k in self.obs)
 
     @property
     def lowdim_keys(self) -> tuple[str, ...]:
@@ -112,19 +118,20 @@ class PolicyConfig:
         return self.lowdim_keys + self.image_keys
 
 
-def resolve_inputs(cfg: PolicyConfig, attrs: dict) -> None:
-    """Fill a policy's inputs from a store's declared keys (``observation_keys`` and
+def with_store_inputs(cfg: PolicyConfig, attrs: dict) -> PolicyConfig:
+    """A copy of ``cfg`` with its inputs filled from a store's declared keys (``observation_keys`` and
     ``action_key`` attributes, docs/store-schema.md). ``obs`` then picks among them:
     ``state`` takes every declared low-dim key, any other entry names a declared
     image key. Inputs given explicitly, and stores that declare nothing (push-cube
-    recordings), are left as they are."""
+    recordings), are left as they are. ``cfg`` itself is not changed."""
+    cfg = copy.deepcopy(cfg)
     declared = attrs.get("observation_keys")
     if not isinstance(declared, dict):
-        return
+        return cfg
     if attrs.get("action_key") and cfg.action_key == "action":
         cfg.action_key = str(attrs["action_key"])
     if cfg.generic:
-        return
+        return cfg
     lowdim = [str(k) for k in declared.get("lowdim", [])]
     images = [str(k) for k in declared.get("image", [])]
     unknown = [o for o in cfg.obs if o != "state" and o not in images]
@@ -137,29 +144,33 @@ def resolve_inputs(cfg: PolicyConfig, attrs: dict) -> None:
     if not cfg.lowdim_inputs:
         raise DpkitError("the policy needs the store's low-dim keys: add 'state' to --obs "
                          f"(declared: {', '.join(lowdim) or '(none)'})")
+    return cfg
 
 
 def preset(name: str) -> dict:
-    """Preset values (as a config mapping) below the user's overrides.
+    """The values of a preset, as a training-config mapping (``policy`` sizes and
+    ``train`` loop values), to lie below the user's own.
 
-    ``tiny`` was sized by measurement to train on 2 CPU cores in minutes (see
-    docs/policy.md); ``chi2023`` is the full size of Chi et al. (2023).
+    ``tiny`` was sized by measurement to train on 2 CPU cores in minutes; its learning
+    rate 5e-4 gave an open-loop action error after 3000 steps of 0.107 of the data's
+    spread, Chi et al.'s 1e-4 0.262 (docs/policy.md). ``chi2023`` is the full size of
+    Chi et al. (2023).
     """
     if name == "tiny":
-        return {"preset": "tiny",
-                "encoder": {"widths": [16, 32, 64, 128], "keypoints": 16, "feature_dim": 32,
-                            "crop": 84, "stem_pool": True},
-                "unet": {"down_dims": [32, 64, 128], "kernel_size": 5, "n_groups": 8, "step_embed_dim": 64}}
+        return {"policy": {"preset": "tiny",
+                           "encoder": {"widths": [16, 32, 64, 128], "keypoints": 16, "feature_dim": 32,
+                                       "crop": 84, "stem_pool": True},
+                           "unet": {"down_dims": [32, 64, 128], "kernel_size": 5, "n_groups": 8,
+                                    "step_embed_dim": 64}},
+                "train": {"lr": 5e-4}}
     if name == "chi2023":
-        return {"preset": "chi2023",
-                "encoder": {"widths": [64, 128, 256, 512], "keypoints": 32, "feature_dim": 64, "crop": 84},
-                "unet": {"down_dims": [256, 512, 1024], "kernel_size": 5, "n_groups": 8,
-                         "step_embed_dim": 128}}
-    raise DpkitError(f"unknown preset '{name}' (known: tiny, chi2023)")
+        return {"policy": {"preset": "chi2023",
+                           "encoder": {"widths": [64, 128, 256, 512], "keypoints": 32, "feature_dim": 64,
+                                       "crop": 84},
+                           "unet": {"down_dims": [256, 512, 1024], "kernel_size": 5, "n_groups": 8,
+                                    "step_embed_dim": 128}},
+                "train": {}}
+    raise DpkitError(f"unknown preset '{name}' (known: {', '.join(PRESETS)})")
 
 
-def train_preset(name: str) -> dict:
-    """Training-loop values of a preset. ``tiny`` trains for minutes, not days: at
-    lr 5e-4 its open-loop action error after 3000 steps was 0.107 of the data's
-    spread, at Chi et al.'s 1e-4 0.262 (docs/policy.md)."""
-    return {"lr": 5e-4} if name == "tiny" else {}
+PRESETS = ("tiny", "chi2023")

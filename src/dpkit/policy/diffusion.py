@@ -1,8 +1,9 @@
 """The diffusion model: observation encoder + conditional U-Net + noise schedules.
 
-Schedules and samplers are diffusers' (DDPM for training, DDPM/DDIM/DPM-Solver++
-for sampling). Few-step samplers use "trailing" timestep spacing, so K = 1 starts
-from the last training step (pure noise) rather than from t = 0.
+Training uses diffusers' DDPM schedule; sampling goes through the samplers of
+:mod:`dpkit.policy.samplers`, chosen by name. Few-step samplers use "trailing"
+timestep spacing, so K = 1 starts from the last training step (pure noise) rather
+than from t = 0.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
 
 from dpkit.policy.config import DiffusionConfig, PolicyConfig
 from dpkit.policy.encoder import ObsEncoder
+from dpkit.policy.samplers import get_sampler
 from dpkit.policy.unet import ConditionalUnet1D
 
 
@@ -42,7 +44,7 @@ class DiffusionModel(nn.Module):
         self.train_scheduler = make_scheduler(cfg.diffusion, "ddpm")
         ac = self.train_scheduler.alphas_cumprod.to(torch.float32)
         self.register_buffer("alphas_cumprod", ac, persistent=False)
-        self._samplers: dict[str, object] = {}
+        self._schedulers: dict[str, object] = {}
 
     # ------------------------------------------------------------ parametrisation
     def coefficients(self, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -97,10 +99,11 @@ class DiffusionModel(nn.Module):
         return self.loss(images, lowdim, actions, generator=generator)
 
     # ------------------------------------------------------------ sampling
-    def sampler(self, name: str):
-        if name not in self._samplers:
-            self._samplers[name] = make_scheduler(self.cfg.diffusion, name)
-        return self._samplers[name]
+    def scheduler(self, name: str):
+        """diffusers' scheduler ``name`` for this model's schedule (cached: built once)."""
+        if name not in self._schedulers:
+            self._schedulers[name] = make_scheduler(self.cfg.diffusion, name)
+        return self._schedulers[name]
 
     def initial_noise(self, batch: int, generators: list[torch.Generator] | None) -> torch.Tensor:
         shape = (self.cfg.horizon, self.action_dim)
@@ -148,28 +151,9 @@ class DiffusionModel(nn.Module):
             x0 = x0.clamp(-1.0, 1.0)
         return a_prev.sqrt() * x0 + (1 - a_prev).sqrt() * eps
 
-    def sample_grid(self, cond: torch.Tensor, steps: int, generators=None, x: torch.Tensor | None = None,
-                    unet=None) -> torch.Tensor:
-        unet = unet or self.unet
-        grid = self.grid(steps)
-        x = self.initial_noise(cond.shape[0], generators) if x is None else x
-        for k, t in enumerate(grid):
-            t_prev = grid[k + 1] if k + 1 < len(grid) else -1
-            out = unet(x, torch.full((x.shape[0],), t, dtype=torch.long), cond)
-            x = self.ddim_step(out, t, t_prev, x)
-        return x
-
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, steps: int, sampler: str = "ddim",
                generators: list[torch.Generator] | None = None) -> torch.Tensor:
-        """K-step sampling from noise; returns normalised actions (B, T, A)."""
-        if sampler == "ddim_grid":
-            return self.sample_grid(cond, steps, generators)
-        sched = self.sampler(sampler)
-        sched.set_timesteps(int(steps))
-        x = self.initial_noise(cond.shape[0], generators)
-        extra = {"generator": generators} if sampler == "ddpm" and generators is not None else {}
-        for t in sched.timesteps:
-            out = self.unet(x, t.expand(x.shape[0]), cond)
-            x = sched.step(out, t, x, **extra).prev_sample
-        return x
+        """K-step sampling from noise by a sampler of :mod:`dpkit.policy.samplers`;
+        returns normalised actions (B, T, A)."""
+        return get_sampler(sampler).sample(self, cond, steps, generators)

@@ -12,14 +12,16 @@ from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
 from dpkit.policy.features import lowdim_feature
 from dpkit.policy.normalizer import Normalizer
+from dpkit.policy.samplers import get_sampler
 
 
 class DiffusionPolicy(Policy):
     """A trained diffusion model behind the common policy interface.
 
-    ``sampler`` and ``default_steps`` say how ``predict_chunk`` samples when the call
-    does not say; a distilled student is the same class with its own weights and
-    defaults (and, for consistency models, the ``consistency`` sampler).
+    How ``predict_chunk`` samples when the call does not say is the config's
+    (``cfg.diffusion.sampler`` and ``.inference_steps``, see
+    :mod:`dpkit.policy.samplers`); a distilled student is the same class with its own
+    weights and config (a consistency student names the ``consistency`` sampler).
     """
 
     def __init__(self, cfg: PolicyConfig, model: DiffusionModel, normalizer: Normalizer, meta: dict | None = None):
@@ -33,8 +35,6 @@ class DiffusionPolicy(Policy):
         self.action_dim = model.action_dim
         self.obs_keys = cfg.obs_keys
         self.image_keys = cfg.image_keys
-        self.sampler = self.meta.get("sampler", cfg.diffusion.sampler)
-        self.default_steps = int(self.meta.get("default_steps", cfg.diffusion.inference_steps))
         self.last_info: dict = {}
         self.reset()
 
@@ -54,22 +54,41 @@ class DiffusionPolicy(Policy):
             images[key] = Normalizer.images(torch.as_tensor(np.asarray(obs[key])))
         return images, torch.cat(low, dim=-1)
 
+    @property
+    def sampler(self) -> str:
+        return self.cfg.diffusion.sampler
+
+    @property
+    def default_steps(self) -> int:
+        return int(self.cfg.diffusion.inference_steps)
+
+    def use_sampler(self, name: str) -> "DiffusionPolicy":
+        """Sample with ``name`` from now on (one-line error on an unknown name)."""
+        get_sampler(name)
+        self.cfg.diffusion.sampler = name
+        return self
+
+    @torch.no_grad()
+    def sample(self, cond: torch.Tensor, steps: int | None = None, generators=None,
+               sampler: str | None = None) -> torch.Tensor:
+        """Normalised action chunks from encoded observations (the policy's sampler and
+        steps unless given)."""
+        steps = int(steps or self.default_steps)
+        return get_sampler(sampler or self.sampler).sample(self.model, cond, steps, generators)
+
     @torch.no_grad()
     def predict_chunk(self, obs_batch, steps=None, generators=None, sampler: str | None = None) -> np.ndarray:
         steps = int(steps or self.default_steps)
         images, lowdim = self.prepare(obs_batch)
         cond = self.model.encode(images, lowdim)
-        x = self._sample(cond, steps, sampler or self.sampler, generators)
+        x = self.sample(cond, steps, generators, sampler)
         actions = self.normalizer.unnormalize(self.cfg.action_key, x)
-        self.last_info = {"steps": steps, "nfe": self.nfe(steps)}
+        self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler)}
         return actions.numpy()
 
-    def _sample(self, cond, steps, sampler, generators):
-        return self.model.sample(cond, steps, sampler=sampler, generators=generators)
-
-    def nfe(self, steps: int) -> int:
-        """Network evaluations per chunk at ``steps`` (DPM-Solver++ 2M: one per step too)."""
-        return int(steps)
+    def nfe(self, steps: int, sampler: str | None = None) -> int:
+        """Network evaluations per chunk at ``steps``."""
+        return get_sampler(sampler or self.sampler).nfe(int(steps))
 
     # ------------------------------------------------------------ facts
     @property
@@ -79,10 +98,9 @@ class DiffusionPolicy(Policy):
     # ------------------------------------------------------------ persistence
     def save(self, path, extra_meta: dict | None = None):
         meta = {**self.meta, **(extra_meta or {})}
-        meta.update({"kind": meta.get("kind", "diffusion"), "policy_config": to_dict(self.cfg),
+        meta.update({"kind": "diffusion", "policy_config": to_dict(self.cfg),
                      "lowdim_dim": self.model.encoder.lowdim_dim, "action_dim": self.action_dim,
-                     "normalizer": self.normalizer.stats, "sampler": self.sampler,
-                     "default_steps": self.default_steps, "parameters": self.parameters})
+                     "normalizer": self.normalizer.stats, "parameters": self.parameters})
         return save_policy(path, self.model.state_dict(), meta)
 
     @classmethod
@@ -91,15 +109,13 @@ class DiffusionPolicy(Policy):
         return cls(cfg, DiffusionModel(cfg, lowdim_dim, action_dim), normalizer, meta)
 
 
-def load_policy(path) -> Policy:
-    """Load any dpkit policy checkpoint (teacher or student) by its recorded kind."""
+def load_diffusion_policy(path, sampler: str = "") -> DiffusionPolicy:
+    """A diffusion policy checkpoint (a teacher or any distilled student); ``sampler``
+    replaces the one its config names. Other kinds are loaded by :mod:`dpkit.factory`."""
     meta = read_meta(path)
     kind = meta.get("kind", "diffusion")
-    if kind == "adaptive":
-        from dpkit.adapt.run import load_adaptive
-        return load_adaptive(resolve(path), meta)
-    if kind not in ("diffusion", "consistency"):
-        raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")
+    if kind != "diffusion":
+        raise DpkitError(f"checkpoint {resolve(path)} holds a '{kind}' policy, not a diffusion policy")
     cfg = from_dict(PolicyConfig, meta["policy_config"])
     model = DiffusionModel(cfg, int(meta["lowdim_dim"]), int(meta["action_dim"]))
     state = read_weights(path)
@@ -107,8 +123,5 @@ def load_policy(path) -> Policy:
     if missing or unexpected:
         raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
                          f"(missing {len(missing)}, unexpected {len(unexpected)} tensors)")
-    normalizer = Normalizer(meta["normalizer"])
-    if kind == "consistency":
-        from dpkit.distill.consistency import ConsistencyPolicy
-        return ConsistencyPolicy(cfg, model, normalizer, meta)
-    return DiffusionPolicy(cfg, model, normalizer, meta)
+    policy = DiffusionPolicy(cfg, model, Normalizer(meta["normalizer"]), meta)
+    return policy.use_sampler(sampler) if sampler else policy

@@ -1,4 +1,4 @@
-"""``dpkit train``: fit a diffusion policy to a store (SPEC §5).
+"""``dpkit train``: fit a diffusion policy to a store (docs/policy.md).
 
 AdamW (lr 1e-4, weight decay 1e-6), cosine schedule with warm-up, EMA of the weights
 (Chi et al.: power 0.75, max 0.9999), batch 64, validation loss on held-out
@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dpkit.config import DpkitError, save_config
+from dpkit import seeding
+from dpkit.config import DpkitError, fold_aliases, from_dict, load_recipe, merge, save_config
 from dpkit.data.store import EpisodeStore, read_attrs
 from dpkit.policy.checkpoint import git_commit, read_weights, write_dir_atomically
-from dpkit.policy.config import PolicyConfig, resolve_inputs
+from dpkit.policy.config import PolicyConfig, preset, with_store_inputs
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 from dpkit.provenance import versions
@@ -59,8 +60,6 @@ class TrainConfig:
 
     data: str = ""
     out: str = ""
-    preset: str = "tiny"
-    obs: tuple[str, ...] = ("state",)
     seed: int = 0
     seeds: tuple[int, ...] = ()       # several: one run per seed in OUT/seed-<s>/ (``seed`` is then unused)
     resume: str = ""
@@ -69,24 +68,17 @@ class TrainConfig:
     train: LoopConfig = field(default_factory=LoopConfig)
 
     def validate(self) -> None:
-        if self.resume:
-            self.out = self.out or self.resume
+        """Checks the values alone: reads no file and changes nothing (the store's
+        declared inputs are filled in by :func:`train`)."""
         if not self.data:
             raise DpkitError("train needs --data DATA.zarr")
         if not self.out:
             raise DpkitError("train needs --out DIR")
-        self.policy.obs = tuple(self.obs)
-        self.policy.preset = self.preset
-        resolve_inputs(self.policy, read_attrs(self.data))     # a store that declares its keys
         self.policy.validate()
         if self.train.steps < 1 or self.train.batch_size < 1:
             raise DpkitError("train.steps and train.batch_size must be positive")
         if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
             raise DpkitError(f"--seeds must be distinct non-negative integers, got {list(self.seeds)}")
-
-
-def _step_generator(seed: int, step: int, rank: int = 0) -> torch.Generator:
-    return torch.Generator().manual_seed(int(np.random.SeedSequence([seed, step, rank]).generate_state(1)[0]))
 
 
 def _batch_windows(n_windows: int, batch: int, seed: int, step: int) -> np.ndarray:
@@ -263,7 +255,7 @@ class Trainer:
                 ids = ids[rank::world]
                 images, low, act = self.data.batch(self.data.train_windows[ids])
                 images = {k: v.to(acc.device) for k, v in images.items()}
-                g = _step_generator(cfg.seed, step, rank)
+                g = seeding.generator(cfg.seed, step, rank)
                 if loop.obs_noise > 0:
                     low = low + torch.randn(low.shape, generator=g) * (loop.obs_noise * self._low_scale)
                 loss = self._loss(images, low.to(acc.device), act.to(acc.device), g)
@@ -308,8 +300,40 @@ class Trainer:
         return self.ddp_model(images, low, act, generator=generator)
 
 
-def train(cfg: TrainConfig) -> dict:
+# Short spellings of policy fields, on the command line, in recipes and in saved configs.
+ALIASES = {"obs": "policy.obs", "preset": "policy.preset"}
+
+
+def train_config(values: dict) -> TrainConfig:
+    """The training config of a mapping as a user, a recipe or a saved run writes it, for
+    every caller (CLI, experiments, quickstart): ``obs`` and ``preset`` stand for
+    ``policy.obs`` and ``policy.preset``; the named preset's values (default ``tiny``,
+    :func:`dpkit.policy.config.preset`) lie below the given ones. With ``resume: DIR``
+    the run's saved config lies below them instead (so e.g. ``train.steps`` can be
+    extended) and the run goes on in DIR."""
+    values = fold_aliases(values, ALIASES)
+    resume = values.get("resume")
+    if resume:
+        saved = Path(resume) / "train_config.yaml"
+        if not saved.is_file():
+            raise DpkitError(f"nothing to resume in {resume} (no train_config.yaml)")
+        below = merge(fold_aliases(load_recipe(saved), ALIASES), {"out": str(resume)})
+    else:
+        below = preset((values.get("policy") or {}).get("preset") or "tiny")
+    return from_dict(TrainConfig, merge(below, values))
+
+
+def resolved(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` with the policy inputs that its store declares filled in (a copy: the
+    given config is not changed), checked."""
     cfg.validate()
+    cfg = replace(cfg, policy=with_store_inputs(cfg.policy, read_attrs(cfg.data)))
+    cfg.policy.validate()
+    return cfg
+
+
+def train(cfg: TrainConfig) -> dict:
+    cfg = resolved(cfg)
     if cfg.seeds:
         return train_seeds(cfg)
     trainer = Trainer(cfg)

@@ -23,8 +23,8 @@ import numpy as np
 from dpkit.config import DpkitError, save_config, to_dict
 from dpkit.data.store import EpisodeStore
 from dpkit.envs.generic import GymConfig, GymEnv
-from dpkit.eval.stats import wilson_interval
-from dpkit.record.recorder import episode_seed
+from dpkit.stats import wilson_interval
+from dpkit.seeding import episode_seed
 
 BUILTIN = ("zero", "random")
 

@@ -17,18 +17,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpkit.config import DpkitError, from_dict, save_config, to_dict
-from dpkit.data.store import EpisodeStore
+from dpkit.config import DpkitError, from_dict, to_dict
 from dpkit.envs.config import PushCubeConfig
-from dpkit.envs.vary import describe as describe_vary
-from dpkit.eval.stats import wilson_interval
+from dpkit.stats import wilson_interval
 from dpkit.provenance import versions
+from dpkit.seeding import episode_seed
 from dpkit.record.grid import GridExpert
+from dpkit.record.session import STRATEGIES, log_session, open_or_create, record_step
 from dpkit.record.smooth import SmoothExpert
 
 SCRIPTED = ("smooth", "grid", "fast")
 TELEOP = ("teleop-sliders", "teleop-mouse")
-STRATEGIES = ("direct", "forward_sideways", "sideways_forward", "teleop")
 VARIANTS = ("push", "time-critical")
 TIME_CRITICAL_BASE = {"expert": "fast",
                       "env": {"time_limit_s": 5.0, "action_mode": "joints", "latency": "measured"}}
@@ -48,6 +47,7 @@ class RecordConfig:
     variant: str = "push"       # push | time-critical (sets the env defaults below)
     vary: tuple[str, ...] = ()  # per-episode variations (augmentation), e.g. colour-shift,cube_size=random
     env: PushCubeConfig = field(default_factory=PushCubeConfig)
+    progress: bool = True
 
     def validate(self) -> None:
         if not self.out:
@@ -64,11 +64,6 @@ class RecordConfig:
         self.env.validate()
 
 
-def episode_seed(seed: int, index: int) -> int:
-    """The seed of attempt ``index`` of a recording seeded with ``seed``."""
-    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
-
-
 def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
     if name == "smooth":
         return SmoothExpert(cfg, rng)
@@ -77,17 +72,6 @@ def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
     if name == "grid":
         return GridExpert(cfg, rng)
     raise DpkitError(f"'{name}' is not a scripted expert")
-
-
-def record_step(env, obs: dict, target: np.ndarray, steps: dict[str, list]):
-    """Command EE target ``target``, log the step (observation, action in the env's
-    mode, the absolute target) into ``steps``; returns what ``env.step`` returns."""
-    action = env.ee_target_to_action(target)
-    for key, value in obs.items():
-        steps.setdefault(key, []).append(value)
-    steps.setdefault("action", []).append(np.asarray(action, dtype=np.float32))
-    steps.setdefault("ee_target", []).append(np.asarray(target, dtype=np.float32))
-    return env.step(action)
 
 
 def run_expert_episode(env, expert_name: str, seed: int) -> tuple[dict[str, np.ndarray], dict]:
@@ -132,25 +116,6 @@ def _worker_run(job: tuple[str, int, int]):
     return index, seed, arrays, facts
 
 
-def _open_or_create(cfg: RecordConfig) -> EpisodeStore:
-    path = cfg.out
-    attrs = {"env_config": to_dict(cfg.env), "action_mode": cfg.env.action_mode,
-             "strategy_names": list(STRATEGIES), "attempts": 0, "recordings": [],
-             "vary": describe_vary(cfg.env.vary)}
-    if os.path.exists(path):
-        store = EpisodeStore.open(path, mode="a")
-        old = store.attrs.get("env_config", {})
-        try:                    # a store from before a field existed holds that field's default
-            old = to_dict(from_dict(PushCubeConfig, old))
-        except DpkitError:
-            pass
-        if old != to_dict(cfg.env):
-            diff = sorted(k for k in set(old) | set(to_dict(cfg.env)) if old.get(k) != to_dict(cfg.env).get(k))
-            raise DpkitError(f"cannot append to {path}: its env config differs in {', '.join(diff)}")
-        return store
-    return EpisodeStore.create(path, attrs)
-
-
 def _episode_meta(seed: int, facts: dict) -> dict:
     events = facts["events"]
     return {"seed": int(seed), "success": int(facts["success"]), "steps": int(facts["steps"]),
@@ -158,7 +123,7 @@ def _episode_meta(seed: int, facts: dict) -> dict:
             "nudge": int("nudge" in events), "overshoot": int("overshoot" in events)}
 
 
-def record(cfg: RecordConfig, progress: bool = True) -> dict:
+def record(cfg: RecordConfig) -> dict:
     """Add ``cfg.episodes`` episodes to the store and return a summary.
 
     Without ``keep_failed`` attempts go on until that many were successful (in
@@ -172,14 +137,14 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
     if cfg.expert in TELEOP:
         from dpkit.record.teleop import record_teleop
         return record_teleop(cfg)
-    store = _open_or_create(cfg)
+    store = open_or_create(cfg.out, cfg.env)
     start = int(store.attrs.get("attempts", 0))
     workers = max(1, cfg.workers or os.cpu_count() or 1)
     max_attempts = 3 * cfg.episodes + 20
     counts = {s: 0 for s in STRATEGIES}
     attempts = kept = succeeded = 0
     t0 = time.perf_counter()
-    bar = tqdm(total=cfg.episodes, desc=f"record {cfg.expert}", unit="ep", disable=not progress)
+    bar = tqdm(total=cfg.episodes, desc=f"record {cfg.expert}", unit="ep", disable=not cfg.progress)
     env_dict = to_dict(cfg.env)
     pool = None
     if workers > 1:
@@ -211,9 +176,7 @@ def record(cfg: RecordConfig, progress: bool = True) -> dict:
         session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
                    "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary),
                    "versions": versions()}
-        recordings = list(store.attrs.get("recordings", [])) + [session]
-        store.update_attrs(attempts=start + attempts, recordings=recordings)
-        save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
+        log_session(store, cfg, start, attempts, session)
     if kept < cfg.episodes:
         raise DpkitError(f"expert '{cfg.expert}' succeeded only {succeeded} times in {attempts} attempts; "
                          f"stored {kept} of {cfg.episodes} episodes")

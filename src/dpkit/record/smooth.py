@@ -8,7 +8,8 @@ almost on the line to the target. Within a leg the push direction is recomputed
 every step from the cube to the leg's goal, which steers the cube back when it
 drifts. Recovery is demonstrated on purpose: with some probability the cube is
 first nudged sideways out of the start region, or pushed past the target and
-brought back, so the data covers the "belts" around both regions (SPEC §3, §4).
+brought back, so the data covers the "belts" around both regions (docs/data-quality.md,
+error handling).
 """
 
 from __future__ import annotations

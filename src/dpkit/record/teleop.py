@@ -1,4 +1,4 @@
-"""Human teleoperation in the PyBullet GUI (the seed's §4.3.1, §5.2.1, §5.3.3).
+"""Human teleoperation in the PyBullet GUI (docs/foundation.md, "Teleoperation").
 
 Two input sources drive the EE target on the table plane:
 
@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dpkit.config import DpkitError
-from dpkit.record.recorder import STRATEGIES, _open_or_create, episode_seed, record_step
+from dpkit.record.session import STRATEGIES, log_session, open_or_create, record_step
+from dpkit.seeding import episode_seed
 
 
 @dataclass
@@ -173,12 +174,11 @@ def record_teleop(cfg) -> dict:
     """``dpkit record --expert teleop-sliders|teleop-mouse``: opens the PyBullet GUI."""
     import os
 
-    from dpkit.config import save_config
     from dpkit.envs.push_cube import PushCubeEnv
 
     if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         raise DpkitError("teleop needs a screen (no DISPLAY); scripted experts run without one")
-    store = _open_or_create(cfg)
+    store = open_or_create(cfg.out, cfg.env)
     env = PushCubeEnv(cfg.env, gui=True)
     source_cls = SliderSource if cfg.expert == "teleop-sliders" else MouseSource
     source = source_cls(env.c, cfg.env)
@@ -189,11 +189,9 @@ def record_teleop(cfg) -> dict:
     try:
         summary = session.run(cfg.episodes)
     finally:
-        store.update_attrs(attempts=start + session.attempts,
-                           recordings=list(store.attrs.get("recordings", [])) + [
-                               {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start,
-                                "attempts": session.attempts, "successes": session.successes,
-                                "kept": session.kept, "strategies": {"teleop": session.attempts}}])
-        save_config(cfg, os.path.join(cfg.out, "record_config.yaml"))
+        log_session(store, cfg, start, session.attempts,
+                    {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start,
+                     "attempts": session.attempts, "successes": session.successes,
+                     "kept": session.kept, "strategies": {"teleop": session.attempts}})
         env.close()
     return summary

@@ -1,33 +1,11 @@
-"""Episode records, and statistics for success rates and latencies."""
+"""Statistics for success rates and latencies: Wilson intervals, paired McNemar tests,
+latency summaries. Pure functions of counts and samples, used by every stage."""
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
-
-
-def read_episodes(path: Path) -> list[dict]:
-    """The records of an evaluation's ``episodes.jsonl`` (none if it is missing); a line
-    cut by a crash ends the list: it and whatever follows are dropped."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
-            break
-    return out
-
-
-def episode_successes(path: Path) -> dict[tuple[int, int], bool]:
-    """(episode index, episode seed) -> success of an ``episodes.jsonl``: the key of
-    paired comparisons, so evaluations with another ``--seed`` share no episode."""
-    return {(int(e["episode"]), int(e["seed"])): bool(e["success"]) for e in read_episodes(path)}
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

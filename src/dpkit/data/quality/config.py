@@ -1,6 +1,6 @@
 """Configuration of the data-quality scores (what each score reads and its parameters).
 
-The scores themselves and their definitions are in :mod:`dpkit.data.quality`.
+The scores themselves and their definitions are in :mod:`dpkit.data.quality.scores`.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class ErrorHandlingConfig:
 
 @dataclass
 class QualityConfig:
-    """Parameters of the four data-quality scores (see :mod:`dpkit.data.quality`)."""
+    """Parameters of the four data-quality scores (see :mod:`dpkit.data.quality.scores`)."""
 
     regions: RegionConfig = field(default_factory=RegionConfig)
     smoothness: SmoothnessConfig = field(default_factory=SmoothnessConfig)

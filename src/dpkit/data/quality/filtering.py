@@ -1,4 +1,4 @@
-"""Write a new store without the worst-scoring episodes (seed thesis §5.3.1, 2a),
+"""Write a new store without the worst-scoring episodes (docs/data-quality.md),
 or without the episodes that start in a box of the start region (a store with a
 gap in its coverage, to test what a policy does where it saw no demonstration).
 
@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from dpkit.config import DpkitError, to_dict
-from dpkit.data.quality import SCORES, QualityConfig, score_store
+from dpkit.data.quality.config import SCORES, QualityConfig
+from dpkit.data.quality.scores import score_store
 from dpkit.data.store import EpisodeStore
 
 _PERCENT = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*%\s*$")

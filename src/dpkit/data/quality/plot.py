@@ -1,4 +1,4 @@
-"""The data-quality figure (seed thesis §5.3.2): four panels per comparison.
+"""The data-quality figure (docs/data-quality.md): four panels per comparison.
 
 (1) trajectories with the start region (red), the belt outlines (blue) and the
 points that lie in a belt; (2) a contour of the point density over the start
@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dpkit.data.quality import SCORES, QualityResult
+from dpkit.data.quality.config import SCORES
+from dpkit.data.quality.scores import QualityResult
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive")
 LABELS = {"smoothness": "smoothness", "coverage": "coverage", "diversity": "diversity",

@@ -1,0 +1,132 @@
+"""What ``dpkit eval`` evaluates: its options, the policies (checkpoints, names,
+step counts) and the env each one runs in (docs/evaluation.md)."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dpkit.config import DpkitError, from_dict
+from dpkit.envs.config import IMAGE_KEYS, PushCubeConfig
+from dpkit.envs.generic import GymConfig
+from dpkit.envs.vary import parse as parse_vary
+from dpkit.eval.seeds import expand as seed_runs_of, stem as policy_stem
+from dpkit.policy.checkpoint import read_meta, resolve
+
+VARIANTS = ("push", "time-critical", "checkpoint")
+
+
+def known_samplers() -> tuple[str, ...]:
+    """The sampler names a policy can be loaded with (dpkit.policy.samplers' registry)."""
+    from dpkit.policy.samplers import sampler_names     # imports torch: only when a sampler is named
+    return sampler_names()
+
+
+@dataclass
+class EvalConfig:
+    """Evaluate policies in closed loop over seeded episodes."""
+
+    checkpoints: list[str] = field(default_factory=list)     # CKPT or CKPT@K
+    out: str = ""
+    episodes: int = 100
+    steps: list[int] = field(default_factory=list)     # denoising steps; several: one entry each
+    # denoising sampler by name, replacing the checkpoint's: ddim | ddim_grid | ddpm | dpmsolver |
+    # consistency; empty: the checkpoint's own
+    sampler: str = ""
+    seed: int = 0
+    workers: int = 1
+    group: int = 8
+    variant: str = "checkpoint"     # the checkpoint's env, or push | time-critical
+    vary: list[str] = field(default_factory=list)   # per-episode variations (docs/generalisation.md)
+    latency: str = ""               # override: none | measured | fixed
+    fixed_latency_s: float = 0.0
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    gym: GymConfig = field(default_factory=GymConfig)   # any gymnasium env (--env-id), docs/generic-envs.md
+    names: list[str] = field(default_factory=list)
+    trajectories: bool = True
+    progress: bool = True
+    threads: int = 1                # torch threads per worker (results depend on it, not on workers)
+    action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
+    plots: bool = True
+
+    def validate(self) -> None:
+        if not self.checkpoints:
+            raise DpkitError("eval needs at least one checkpoint")
+        if not self.out:
+            raise DpkitError("eval needs --out DIR")
+        if self.episodes < 1 or self.group < 1 or self.workers < 0:
+            raise DpkitError("episodes and group must be positive, workers non-negative")
+        if self.variant not in VARIANTS:
+            raise DpkitError(f"unknown env '{self.variant}' (known: {', '.join(VARIANTS)})")
+        if self.latency not in ("", "none", "measured", "fixed"):
+            raise DpkitError(f"unknown latency mode '{self.latency}'")
+        if any(k < 1 for k in self.steps):
+            raise DpkitError("steps must be positive")
+        if self.sampler and self.sampler not in known_samplers():
+            raise DpkitError(f"unknown sampler '{self.sampler}' (known: {', '.join(known_samplers())})")
+        self.vary = list(self.vary)
+        parse_vary(self.vary)           # a bad spec fails here, in one line
+
+
+@dataclass
+class Entry:
+    """One evaluated policy: a checkpoint at a number of steps."""
+
+    name: str
+    checkpoint: str
+    steps: int | None
+    meta: dict
+
+
+def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig | GymConfig:
+    from dpkit.eval.gym_rollout import gym_config_for, wants_gym
+    if wants_gym(cfg.gym, meta):
+        return gym_config_for(cfg.gym, meta)
+    base = dict(meta.get("env_config") or {})
+    if cfg.variant == "push":
+        base.update(time_limit_s=None, latency="none")
+    elif cfg.variant == "time-critical":
+        base.update(time_limit_s=5.0, latency="measured")
+    if cfg.latency:
+        base["latency"] = cfg.latency
+    if cfg.fixed_latency_s:
+        base["fixed_latency_s"] = cfg.fixed_latency_s
+    base["vary"] = list(cfg.vary)       # the evaluation's own, never the training data's
+    base.update(cfg.env_overrides)
+    images = [k for k in IMAGE_KEYS if k in meta["policy_config"]["obs"]]
+    base["obs"] = ["state"] + images
+    env = from_dict(PushCubeConfig, base)
+    if env.action_mode != meta.get("action_mode", env.action_mode):
+        raise DpkitError(f"policy was trained with '{meta.get('action_mode')}' actions, env uses '{env.action_mode}'")
+    return env
+
+
+def make_entries(cfg: EvalConfig) -> list[Entry]:
+    from dpkit.factory import load_policy
+    entries, seen = [], set()
+    steps_list = cfg.steps or [None]
+    k = 0
+    for ckpt in seed_runs_of(cfg.checkpoints):      # a multi-seed training dir: each seed
+        own_steps = None
+        head, at, tail = ckpt.rpartition("@")       # CKPT@K: this checkpoint at K steps
+        if at and tail.isdigit() and not Path(ckpt).exists():
+            ckpt, own_steps = head, [int(tail)]
+        meta = read_meta(ckpt)
+        p = resolve(ckpt)
+        load_policy(p, sampler=cfg.sampler)     # fail here, in one line, not later inside a worker
+        stem = policy_stem(p)
+        for steps in own_steps or steps_list:
+            if k < len(cfg.names):
+                name = cfg.names[k]
+            else:
+                name = stem + (f"-k{steps}" if steps else "")
+            name = re.sub(r"[^A-Za-z0-9_.@+-]", "_", name)
+            base, j = name, 2
+            while name in seen:
+                name, j = f"{base}-{j}", j + 1
+            seen.add(name)
+            entries.append(Entry(name, str(p), steps, meta))
+            k += 1
+    return entries

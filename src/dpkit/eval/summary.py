@@ -1,0 +1,66 @@
+"""The numbers of an evaluation: one summary per policy (``DIR/<policy>/summary.json``)
+and the evaluation's ``DIR/summary.json`` (fields: docs/evaluation.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from dpkit.envs.config import PushCubeConfig
+from dpkit.eval.config import EvalConfig, Entry
+from dpkit.eval.seeds import seed_groups
+from dpkit.policy.checkpoint import sampling_of, size_mb
+from dpkit.provenance import versions
+from dpkit.stats import latency_summary, wilson_interval
+
+
+def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, env_cfg: PushCubeConfig,
+              cfg: EvalConfig) -> dict:
+    """The summary of one policy's ``records`` (its episodes, in order)."""
+    import numpy as np
+    n = len(records)
+    succ = sum(r["success"] for r in records)
+    lo, hi = wilson_interval(succ, n)
+    lat = [x for r in records for x in r.get("latencies_ms", [])]
+    ran = [r for r in records if not r.get("crashed")]
+    total_steps = sum(r["steps"] for r in ran)
+    meta = entry.meta
+    sampler, default_steps = sampling_of(meta)
+    mean = (lambda xs: float(np.mean(xs)) if len(xs) else float("nan"))
+    return {
+        "name": entry.name, "checkpoint": entry.checkpoint, "kind": meta.get("kind", "diffusion"),
+        "steps": entry.steps or default_steps, "sampler": cfg.sampler or sampler,
+        "episodes": n, "successes": succ, "success_rate": succ / n if n else float("nan"),
+        "ci95": [lo, hi], "crashed": sum(1 for r in records if r.get("crashed")),
+        "latency_ms": latency_summary(np.asarray(lat) / 1000.0),
+        "latency_batch1_ms": bench or None,
+        "mean_batch": mean([b for r in ran for b in r.get("batch", [])]),
+        "episode_wall_s": mean([r["wall_time"] for r in ran]),
+        "episode_sim_s": mean([r["sim_time"] for r in ran]),
+        "trajectory_steps": mean([r["steps"] for r in ran]),
+        "trajectory_steps_success": mean([r["steps"] for r in ran if r["success"]]),
+        "cube_path_m": mean([r["cube_path"] for r in ran]),
+        "nfe_per_call": (sum(r["nfe"] for r in ran) / max(1, sum(r["calls"] for r in ran))),
+        "steps_per_second": total_steps / elapsed if elapsed > 0 else float("nan"),
+        "eval_seconds": elapsed,
+        "parameters": meta.get("parameters"), "checkpoint_mb": size_mb(entry.checkpoint),
+        "train_loss": meta.get("train_loss"), "val_loss": meta.get("val_loss"),
+        "train_seconds": meta.get("train_seconds"),
+        "distillation": meta.get("distillation"),
+        "env": {"time_limit_s": env_cfg.time_limit_s, "latency": env_cfg.latency,
+                "fixed_latency_s": env_cfg.fixed_latency_s, "max_steps": env_cfg.max_steps},
+        "workers": cfg.workers, "group": cfg.group,
+        "vary": list(cfg.vary),
+        "train_vary": list((meta.get("env_config") or {}).get("vary") or []),
+        "versions": versions(),
+    }
+
+
+def write_summary(path: Path, cfg: EvalConfig, summaries: list[dict]) -> None:
+    """``path`` (the evaluation's summary.json) with every policy's summary, written atomically."""
+    doc = {"format": "dpkit-eval", "episodes": cfg.episodes, "seed": cfg.seed, "group": cfg.group,
+           "policies": summaries, "seed_groups": seed_groups(summaries)}
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, path)

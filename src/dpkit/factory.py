@@ -1,0 +1,34 @@
+"""Loading any dpkit policy checkpoint: the one loader, one floor above ``policy/``,
+``distill/`` and ``adapt/``.
+
+The packages below never import this module; it dispatches on the checkpoint's
+recorded ``kind``: a diffusion policy (a teacher or any distilled student: how it
+samples is in its config) is built by :mod:`dpkit.policy`; an adaptive policy's
+base (and prober) are loaded here first and handed to :mod:`dpkit.adapt`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dpkit.config import DpkitError
+from dpkit.policy.base import Policy
+from dpkit.policy.checkpoint import read_meta, resolve
+from dpkit.policy.diffusion_policy import load_diffusion_policy
+
+
+def load_policy(path: str | Path, sampler: str = "") -> Policy:
+    """The policy saved at ``path`` (a policy directory or a training run).
+
+    ``sampler`` (a name of :mod:`dpkit.policy.samplers`) replaces the sampler the
+    checkpoint's config names; for an adaptive policy, its base policy's."""
+    meta = read_meta(path)
+    kind = meta.get("kind", "diffusion")
+    if kind == "adaptive":
+        from dpkit.adapt.run import load_adaptive
+        base = load_policy(meta["base"], sampler=sampler)
+        prober = load_policy(meta["prober"]) if meta.get("prober") else None
+        return load_adaptive(resolve(path), meta, base, prober)
+    if kind in ("diffusion", "consistency"):
+        return load_diffusion_policy(path, sampler=sampler)
+    raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")

@@ -1,0 +1,38 @@
+"""One table of steps (dpkit.steps) for the command line and the recipes."""
+
+import importlib
+
+import pytest
+
+from dpkit import steps
+from dpkit.cli.main import COMMANDS
+from dpkit.config import DpkitError
+
+
+def test_every_command_is_a_step_and_every_recipe_step_a_command():
+    assert list(COMMANDS) == list(steps.STEPS)
+    assert steps.RECIPE_KINDS == ("record", "score", "filter", "train", "distill", "adapt", "eval", "report")
+
+
+@pytest.mark.parametrize("kind", steps.RECIPE_KINDS)
+def test_cli_and_recipes_build_the_same_config_and_call_the_same_function(kind):
+    step = steps.STEPS[kind]
+    cli = importlib.import_module(f"dpkit.cli.{kind}")
+    assert cli.Config is steps.resolve(step.config)
+    assert callable(steps.resolve(step.run))
+    if step.build:
+        assert cli.build is steps.resolve(step.build)
+    for field in step.inputs:
+        assert field in cli.Config.__dataclass_fields__, (kind, field)
+    assert ("progress" in cli.Config.__dataclass_fields__) == step.progress
+
+
+def test_train_step_takes_the_aliases_and_the_preset():
+    cfg = steps.build_config("train", {"data": "d.zarr", "out": "o", "obs": ["rgb"], "preset": "chi2023",
+                                       "train": {"steps": 7}})
+    assert cfg.policy.obs == ("rgb",) and cfg.policy.preset == "chi2023"
+    assert cfg.policy.unet.down_dims == (256, 512, 1024) and cfg.train.steps == 7
+    tiny = steps.build_config("train", {"data": "d.zarr", "out": "o"})
+    assert tiny.policy.unet.down_dims == (32, 64, 128) and tiny.train.lr == 5e-4
+    with pytest.raises(DpkitError, match="unknown step kind"):
+        steps.build_config("info", {})
