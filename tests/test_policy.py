@@ -33,7 +33,7 @@ def stores(tmp_path_factory):
     record(RecordConfig(out=str(state), episodes=2, workers=1, progress=False))
     rgb = root / "rgb.zarr"
     record(RecordConfig(out=str(rgb), episodes=2, workers=1, obs=("state", "rgb"),
-                        env=PushCubeConfig(image_size=32)), progress=False)
+                        env=PushCubeConfig(image_size=32), progress=False))
     return state, rgb
 
 
