@@ -4,7 +4,7 @@
                                   [--seed 1] [--out docs/figures/vary-frames.png]
 
 One row per variation set, one RGB + segmentation pair per episode. Episode i has the
-evaluation's seed (dpkit.record.recorder.episode_seed(seed, i)), so with --seed 1 the
+evaluation's seed (dpkit.seeding.episode_seed(seed, i)), so with --seed 1 the
 frames are the first observations of `dpkit eval --seed 1 [--vary SET]`: the cube starts
 in the same place in every row and only the drawn appearance differs.
 """

@@ -39,6 +39,7 @@ def test_criticality_is_low_on_the_data_and_high_off_it(tmp_path):
     assert np.allclose(again(np.array([[0.45, 0.3]]), np.array([[0.41, 0.3]])), off)
 
 
+@pytest.mark.slow
 def test_adaptive_policy_maps_criticality_to_steps_and_speed(tiny_policy, tmp_path):
     base = load_policy(tiny_policy)
     est = CriticalityEstimator.fit(_line_store(tmp_path))
@@ -56,6 +57,7 @@ def test_adaptive_policy_maps_criticality_to_steps_and_speed(tiny_policy, tmp_pa
     assert all(1 <= k <= 3 for k in conf.last_info["steps"]) and conf.last_info["nfe"][0] >= 2
 
 
+@pytest.mark.slow
 def test_adapt_cli_and_eval_log_every_call(tiny_policy, tmp_path, capsys):
     out = tmp_path / "adaptive"
     code, text, err = run_cli(["adapt", str(tiny_policy), "--out", str(out), "--adaptive.max_steps", "3",

@@ -97,6 +97,7 @@ def _samples(model, steps, sampler, n=256):
     return model.sample(cond, steps, sampler=sampler, generators=gens)
 
 
+@pytest.mark.slow
 def test_toy_teacher_is_bimodal_at_many_steps_and_fails_at_one(toy_teacher):
     cov10, rare10 = coverage(_samples(toy_teacher, 10, "ddim"))
     assert cov10 > 0.9 and rare10 > 0.3                  # both modes at 10 steps
@@ -105,6 +106,7 @@ def test_toy_teacher_is_bimodal_at_many_steps_and_fails_at_one(toy_teacher):
 
 
 @pytest.mark.parametrize("prediction, loss", [("sample", "V1"), ("v_prediction", "V2")])
+@pytest.mark.slow
 def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher, prediction, loss):
     cfg = DistillConfig(teacher="x", out="y", start_steps=8, final_steps=1, loss=loss, lr=1e-3,
                         student_prediction=prediction, first_stage_factor=2.0, progress=False)
@@ -116,6 +118,7 @@ def test_progressive_student_keeps_both_modes_at_one_step(toy_teacher, predictio
     assert cov > naive + 0.3
 
 
+@pytest.mark.slow
 def test_consistency_student_keeps_both_modes(toy_teacher):
     cfg = DistillConfig(teacher="x", out="y", method="consistency", lr=1e-3, cd_grid=20, progress=False)
     student, _ = consistency_distill(toy_teacher, toy_batches, 900, cfg, log=lambda *a: None)
@@ -131,6 +134,7 @@ def test_consistency_student_keeps_both_modes(toy_teacher):
     ["--method", "temperature", "--stages", "2"],
     ["--config", "experiments/distill-staged-config1.yaml"],
 ])
+@pytest.mark.slow
 def test_distill_cli_students_record_time_and_loss(tiny_policy, tmp_path, capsys, argv):
     import json
     from pathlib import Path
@@ -200,6 +204,7 @@ def test_run_stage_ema_and_cosine_shrink_the_last_moves(ema, schedule):
         assert shrunk == pytest.approx(1.0, rel=0.05)
 
 
+@pytest.mark.slow
 def test_open_loop_benchmark_is_deterministic(tiny_policy, tmp_path):
     import json
 

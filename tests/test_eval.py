@@ -23,6 +23,7 @@ def _eval(tiny_policy, out, **kw):
     return evaluate(cfg)
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_workers(tiny_policy, tmp_path):
     a = _eval(tiny_policy, tmp_path / "w1", workers=1, plots=True)
     b = _eval(tiny_policy, tmp_path / "w2", workers=2)
@@ -38,6 +39,7 @@ def test_results_do_not_depend_on_workers(tiny_policy, tmp_path):
     assert b["policies"][0]["episodes"] == 4
 
 
+@pytest.mark.slow
 def test_interrupted_evaluation_resumes(tiny_policy, tmp_path):
     out = tmp_path / "r"
     full = _eval(tiny_policy, out, workers=1)
@@ -54,6 +56,7 @@ def test_interrupted_evaluation_resumes(tiny_policy, tmp_path):
         _eval(tiny_policy, out, workers=1, env_overrides={"seg_colors": "class"})
 
 
+@pytest.mark.slow
 def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path, monkeypatch):
     monkeypatch.setenv("DPKIT_TEST_CRASH_EPISODE", "2")
     monkeypatch.setenv("DPKIT_TEST_CRASH_MARKER", str(tmp_path / "marker"))
@@ -64,6 +67,7 @@ def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path, monkeypatc
     assert sorted(eps) == [0, 1, 2, 3] and eps[2]["success"] is False
 
 
+@pytest.mark.slow
 def test_time_critical_charges_fixed_latency(tiny_policy, tmp_path):
     s = _eval(tiny_policy, tmp_path / "tc", workers=1, episodes=2, variant="time-critical",
               latency="fixed", fixed_latency_s=0.25)
@@ -75,6 +79,7 @@ def test_time_critical_charges_fixed_latency(tiny_policy, tmp_path):
     assert s["policies"][0]["env"]["time_limit_s"] == 5.0
 
 
+@pytest.mark.slow
 def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
     code, out, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--steps", "1,2", "--group", "2",
                               "--workers", "1", "--out", str(tmp_path / "cli"), "--progress", "false"], capsys)
@@ -87,10 +92,10 @@ def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
     assert code == 2 and "unknown env 'mars'" in err
 
 
+@pytest.mark.slow
 def test_eval_with_another_sampler_records_it(tiny_policy, tmp_path, capsys):
-    from dpkit.eval.summary import checkpoint_sampling
-    from dpkit.policy.checkpoint import read_meta
-    own, _ = checkpoint_sampling(read_meta(tiny_policy))
+    from dpkit.policy.checkpoint import read_meta, sampling_of
+    own, _ = sampling_of(read_meta(tiny_policy))
     other = "dpmsolver" if own != "dpmsolver" else "ddpm"
     code, _, err = run_cli(["eval", str(tiny_policy), "--sampler", other, "--episodes", "2", "--steps", "2",
                             "--group", "2", "--workers", "1", "--out", str(tmp_path / "cli"), "--progress", "false",

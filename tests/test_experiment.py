@@ -34,6 +34,7 @@ def test_substitution_reads_values_as_yaml_and_never_runs_them():
         substitute("${missing}", {})
 
 
+@pytest.mark.slow
 def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
     recipe = tmp_path / "mini.yaml"
     recipe.write_text(RECIPE)
@@ -131,6 +132,7 @@ def test_action_space_recipe_trains_both_action_keys_on_one_relative_recording()
 
 
 
+@pytest.mark.slow
 def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
     out = tmp_path / "qs"
     code, text, err = run_cli(["quickstart", "--out", str(out), "--demos", "2", "--train_steps", "3",

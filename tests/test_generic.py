@@ -125,6 +125,7 @@ def test_train_config_reads_the_store_declarations(tmp_path):
 
 
 # ---------------------------------------------------------------- end to end
+@pytest.mark.slow
 def test_record_train_eval_on_a_foreign_env(tmp_path, capsys):
     """Record a scripted expert in the toy env, train on its state, evaluate on the Box
     variant of the env through an observation mapping; beat the zero-action baseline."""

@@ -133,6 +133,7 @@ def test_bad_checkpoints_are_one_line_errors(trained, tmp_path, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_train_input_errors(stores, tmp_path, capsys):
     code, _, err = run_cli(["train", "--data", str(stores[0]), "--out", str(tmp_path / "x"),
                             "--policy.unet.bogus", "1"], capsys)
@@ -142,6 +143,7 @@ def test_train_input_errors(stores, tmp_path, capsys):
     assert code == 2 and "lacks data/rgb" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_image_policy_trains_and_acts(stores, tmp_path, capsys):
     out = tmp_path / "rgb"
     code, outtext, err = run_cli(["train", "--data", str(stores[1]), "--out", str(out), "--obs", "rgb",
@@ -157,6 +159,7 @@ def _losses(path: Path) -> dict[int, float]:
     return {d["step"]: d["loss"] for d in map(json.loads, path.read_text().splitlines())}
 
 
+@pytest.mark.slow
 def test_resume_after_kill_repeats_the_uninterrupted_losses(stores, tmp_path):
     args = ["--data", str(stores[0]), "--train.steps", "40", "--train.ckpt_every", "10",
             "--train.val_every", "1000", "--train.threads", "1", *SMALL]

@@ -333,6 +333,7 @@ def test_cli_score_several_stores_and_overrides(tmp_path, capsys):
     assert not (tmp_path / "s" / "scores.png").exists()
 
 
+@pytest.mark.slow
 def test_cli_score_comparison_figure(tmp_path, capsys):
     _mixed_store(tmp_path / "a.zarr")
     _mixed_store(tmp_path / "b.zarr", n_good=2, n_bad=10)

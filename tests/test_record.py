@@ -22,6 +22,7 @@ def _digest(path: Path) -> str:
     return h.hexdigest()
 
 
+@pytest.mark.slow
 def test_same_seed_same_store_whatever_the_workers(tmp_path):
     a, b = tmp_path / "a.zarr", tmp_path / "b.zarr"
     record(RecordConfig(out=str(a), episodes=4, seed=7, workers=1, progress=False))

@@ -103,6 +103,7 @@ def test_mismatched_episode_keys(tmp_path):
         s.append_episode({"state": np.zeros((3, 4), np.float32)})
 
 
+@pytest.mark.slow
 def test_sigkill_during_recording_keeps_completed_episodes(tmp_path):
     path = tmp_path / "rec.zarr"
     code = ("from dpkit.record.recorder import RecordConfig, record\n"

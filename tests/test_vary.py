@@ -144,6 +144,7 @@ def test_varied_size_colour_light_and_distractor_change_the_sim():
 
 
 # ------------------------------------------------------------------ recording
+@pytest.mark.slow
 def test_record_vary_stores_the_spec_and_does_not_depend_on_workers(tmp_path):
     spec = ("cube-size", "colour-shift")
     a, b = tmp_path / "a.zarr", tmp_path / "b.zarr"
@@ -169,6 +170,7 @@ def test_record_vary_stores_the_spec_and_does_not_depend_on_workers(tmp_path):
 
 
 # ------------------------------------------------------------------ seeds
+@pytest.mark.slow
 def test_train_seeds_one_run_each_and_eval_groups_them(tmp_path, capsys):
     store = tmp_path / "d.zarr"
     record(RecordConfig(out=str(store), episodes=2, workers=1, progress=False))
@@ -259,6 +261,7 @@ def test_generalisation_recipes_check_at_every_size(recipe, sizes, capsys):
         assert any(s["config"].vary for s in log["steps"] if s["kind"] == "eval")
 
 
+@pytest.mark.slow
 def test_vary_frames_script_shows_the_same_start_under_another_appearance(tmp_path):
     mod = load_repo_script("scripts/vary_frames.py")
     seeds = [7, 8]
