@@ -57,14 +57,16 @@ def test_interrupted_evaluation_resumes(tiny_policy, tmp_path):
 
 
 @pytest.mark.slow
-def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path, monkeypatch):
-    monkeypatch.setenv("DPKIT_TEST_CRASH_EPISODE", "2")
-    monkeypatch.setenv("DPKIT_TEST_CRASH_MARKER", str(tmp_path / "marker"))
-    s = _eval(tiny_policy, tmp_path / "c", workers=1)
+def test_crashed_worker_is_replaced_and_marked(tiny_policy, tmp_path):
+    s = _eval(tiny_policy, tmp_path / "c", workers=1, crash_episode=2)    # fault injection
     p = s["policies"][0]
     assert p["episodes"] == 4 and p["crashed"] >= 1
-    eps = _episodes(tmp_path / "c", p["name"])
-    assert sorted(eps) == [0, 1, 2, 3] and eps[2]["success"] is False
+    assert (tmp_path / "c" / "crash-injected").is_file()          # the marker stays in --out
+    lines = (tmp_path / "c" / p["name"] / "episodes.jsonl").read_text().splitlines()
+    eps = {r["episode"]: r for r in map(json.loads, lines)}
+    assert sorted(eps) == [0, 1, 2, 3]
+    assert eps[2]["crashed"] is True and eps[2]["success"] is False    # the episode it was running
+    assert eps[0]["crashed"] is False and eps[1]["crashed"] is False  # finished before the crash
 
 
 @pytest.mark.slow

@@ -183,3 +183,20 @@ def test_resume_after_kill_repeats_the_uninterrupted_losses(stores, tmp_path):
     a, b = _losses(full / "losses.jsonl"), _losses(run / "losses.jsonl")
     assert sorted(b) == list(range(1, 41))
     assert all(a[s] == b[s] for s in range(1, 41)), [(s, a[s], b[s]) for s in range(1, 41) if a[s] != b[s]][:3]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("threads", [1, 2])
+def test_same_command_and_seed_give_the_same_weights(stores, tmp_path, threads):
+    """Within one install, training is a function of its command and seed: the saved
+    policy (EMA weights) and the raw weights with the optimiser moments are equal byte
+    for byte, at 1 and at 2 torch threads (docs/policy.md says where this stops)."""
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / f"{name}-{threads}"
+        subprocess.run([sys.executable, "-m", "dpkit", "train", "--data", str(stores[0]), "--out", str(out),
+                        "--train.steps", "15", "--train.ckpt_every", "15", "--train.val_every", "1000",
+                        "--train.threads", str(threads), *SMALL], check=True, capture_output=True)
+        runs.append(out)
+    for rel in ("policy/policy.safetensors", "train_state/state.safetensors"):
+        assert (runs[0] / rel).read_bytes() == (runs[1] / rel).read_bytes(), rel

@@ -15,6 +15,11 @@ USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--sampler N
         "[--env-id GYM_ID [--env-module M] [--gym.obs.KEY SOURCE ...]]"
 
 
+def _num(x, width: int, digits: int = 1) -> str:
+    """A number of summary.json (null where it had none, e.g. no calls) right-aligned."""
+    return f"{x:{width}.{digits}f}" if isinstance(x, (int, float)) else f"{'-':>{width}}"
+
+
 def run(cfg: EvalConfig) -> int:
     summary = evaluate(cfg)
     print(f"{'policy':<28} {'success':>8} {'95% CI':>15} {'latency ms':>11} {'p95':>7} {'steps':>6}")
@@ -22,7 +27,7 @@ def run(cfg: EvalConfig) -> int:
         lo, hi = p["ci95"]
         lat = p["latency_ms"]
         print(f"{p['name']:<28} {100 * p['success_rate']:7.1f}% [{100 * lo:5.1f},{100 * hi:5.1f}] "
-              f"{lat['mean']:11.1f} {lat['p95']:7.1f} {p['trajectory_steps']:6.0f}")
+              f"{_num(lat['mean'], 11)} {_num(lat['p95'], 7)} {_num(p['trajectory_steps'], 6, 0)}")
     for g in summary.get("seed_groups", []):
         lo, hi = g["seed_ci95"]
         print(f"{g['name']:<28} {100 * g['success_mean']:7.1f}% ± {100 * g['success_std']:.1f} over "

@@ -73,8 +73,12 @@ def store_keys(store: EpisodeStore) -> tuple[dict, str]:
 
 
 def check_key(name: str, where: str) -> None:
-    if not name or "/" in name or name.startswith("."):
-        raise DpkitError(f"{where}: '{name}' cannot be a store key (no '/', no leading '.')")
+    """A name that can be a store key: one path component that zarr does not reserve
+    (``zarr.json`` would be read as the data group's own metadata)."""
+    if (not name or "/" in name or "\\" in name or "\x00" in name or name.startswith(".")
+            or name.startswith("__") or name.lower() == "zarr.json"):
+        raise DpkitError(f"{where}: '{name}' cannot be a store key (no '/', no leading '.' or '__', "
+                         f"not 'zarr.json')")
 
 
 def prepare_out(out: str | Path, overwrite: bool, what: str) -> Path:

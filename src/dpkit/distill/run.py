@@ -59,6 +59,14 @@ def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: Distil
     return student, records
 
 
+def check_finite(model: torch.nn.Module, what: str) -> None:
+    """Refuse to save a model whose weights hold NaN or inf (a diverged run)."""
+    for key, tensor in model.state_dict().items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise DpkitError(f"distillation diverged: the {what}'s weights hold NaN or inf ('{key}'); "
+                             f"it is not saved (try a lower --lr)")
+
+
 def distill(cfg: DistillConfig) -> dict:
     cfg.validate()
     if cfg.threads:
@@ -91,6 +99,7 @@ def distill(cfg: DistillConfig) -> dict:
     def on_stage(model, steps, record):
         # Every stage of a progressive chain is a student of its own (e.g. the 2-step one).
         history.append(record)
+        check_finite(model, f"{steps}-step student")
         snapshot = copy.deepcopy(model)
         set_sampling(snapshot, "ddim_grid", steps)
         meta = student_meta(list(history), time.perf_counter() - t0)
@@ -98,6 +107,7 @@ def distill(cfg: DistillConfig) -> dict:
 
     student_model, records = distill_model(teacher, batches, per_epoch, cfg, on_stage=on_stage)
     seconds = time.perf_counter() - t0
+    check_finite(student_model, "student")
     student = DiffusionPolicy(student_model.cfg, student_model, teacher.normalizer, student_meta(records, seconds))
     student.save(out / "policy")
     save_config(cfg, out / "distill_config.yaml")

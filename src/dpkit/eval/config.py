@@ -50,6 +50,10 @@ class EvalConfig:
     threads: int = 1                # torch threads per worker (results depend on it, not on workers)
     action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
     plots: bool = True
+    # Fault injection for tests: the worker running this episode exits once (its marker
+    # file OUT/crash-injected says it did), so the crash handling can be checked;
+    # -1: off. Only with --workers >= 1 (a crash in this process would end the eval).
+    crash_episode: int = -1
 
     def validate(self) -> None:
         if not self.checkpoints:
@@ -64,6 +68,8 @@ class EvalConfig:
             raise DpkitError(f"unknown latency mode '{self.latency}'")
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
+        if self.crash_episode < -1:
+            raise DpkitError(f"crash_episode must be an episode index or -1 (off), got {self.crash_episode}")
         if self.sampler and self.sampler not in known_samplers():
             raise DpkitError(f"unknown sampler '{self.sampler}' (known: {', '.join(known_samplers())})")
         self.vary = list(self.vary)

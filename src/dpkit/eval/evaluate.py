@@ -23,7 +23,7 @@ from dpkit.config import DpkitError, load_recipe, save_config
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, env_config_for, make_entries
 from dpkit.eval.episodes import read_episodes
-from dpkit.eval.summary import summarize, write_summary
+from dpkit.eval.summary import json_text, summarize, write_summary
 from dpkit.eval.workers import run_groups
 from dpkit.seeding import episode_seed
 
@@ -59,7 +59,12 @@ def evaluate(cfg: EvalConfig) -> dict:
 
     cfg.validate()
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise DpkitError(f"--out {out} is a file, not a directory: give a directory for the results")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:           # a parent is a file, no permission, ...
+        raise DpkitError(f"cannot make the output directory {out}: {exc.strerror or exc}") from None
     saved = out / "eval_config.yaml"
     if saved.exists():
         _check_resumable(saved, cfg)
@@ -105,7 +110,7 @@ def evaluate(cfg: EvalConfig) -> dict:
         ordered = [records[i] for i in sorted(records)]
         summary = summarize(entry, ordered, bench, elapsed, env_cfg, cfg)
         summaries.append(summary)
-        (pdir / "summary.json").write_text(json.dumps(summary, indent=1))
+        (pdir / "summary.json").write_text(json_text(summary))
         write_summary(summary_path, cfg, summaries)
     if cfg.plots and isinstance(env_cfg, PushCubeConfig):     # cube trajectories: the push-cube task only
         from dpkit.eval.plots import plot_evaluation

@@ -4,6 +4,7 @@ and the evaluation's ``DIR/summary.json`` (fields: docs/evaluation.md)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -13,6 +14,23 @@ from dpkit.eval.seeds import seed_groups
 from dpkit.policy.checkpoint import sampling_of, size_mb
 from dpkit.provenance import versions
 from dpkit.stats import latency_summary, wilson_interval
+
+
+def finite_json(obj):
+    """``obj`` with every NaN/inf float replaced by None (JSON has no NaN: a bare ``NaN``
+    is not valid JSON and strict readers refuse the file)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
+def json_text(obj, indent: int = 1) -> str:
+    """Valid JSON of ``obj``: non-finite numbers as null."""
+    return json.dumps(finite_json(obj), indent=indent, allow_nan=False)
 
 
 def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, env_cfg: PushCubeConfig,
@@ -62,5 +80,5 @@ def write_summary(path: Path, cfg: EvalConfig, summaries: list[dict]) -> None:
     doc = {"format": "dpkit-eval", "episodes": cfg.episodes, "seed": cfg.seed, "group": cfg.group,
            "policies": summaries, "seed_groups": seed_groups(summaries)}
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.write_text(json_text(doc))
     os.replace(tmp, path)

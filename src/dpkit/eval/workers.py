@@ -19,6 +19,9 @@ from dpkit.eval.config import EvalConfig, Entry
 from dpkit.stats import latency_summary
 
 
+CRASH_MARKER = "crash-injected"     # in OUT: EvalConfig.crash_episode's worker has exited once
+
+
 def _load(ckpt, action_steps, sampler):
     from dpkit.factory import load_policy
     policy = load_policy(ckpt, sampler=sampler)
@@ -41,14 +44,14 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
         results.put(("error", wid, None, f"{type(exc).__name__}: {exc}"))
         return
     results.put(("ready", wid, None, None))
-    crash_on, marker = crash_hook      # test hook: die once when this episode ends
+    crash_on, marker = crash_hook      # EvalConfig.crash_episode: die once when this episode ends
     while True:
         task = tasks.get()
         if task is None:
             return
         gid, episodes, keep = task
         for res in run_group(policy, envs, episodes, steps=steps, keep_trajectory=keep):
-            if crash_on is not None and res["episode"] == int(crash_on) and not Path(marker).exists():
+            if crash_on >= 0 and res["episode"] == crash_on and not Path(marker).exists():
                 Path(marker).write_text("crashed")
                 os._exit(3)
             results.put(("episode", wid, gid, res))
@@ -124,8 +127,7 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
         return _run_in_process(entry, env_cfg, groups, cfg, on_result)
     ctx = _context()
     results = ctx.Queue()
-    crash_hook = (os.environ.get("DPKIT_TEST_CRASH_EPISODE"),
-                  os.environ.get("DPKIT_TEST_CRASH_MARKER", "dpkit-crash-marker"))
+    crash_hook = (int(cfg.crash_episode), str(Path(cfg.out) / CRASH_MARKER))    # fault injection (tests)
     args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, max(1, cfg.threads), crash_hook,
             cfg.action_steps, cfg.sampler)
     workers = {w: _Worker(ctx, w, args, results) for w in range(workers_n)}

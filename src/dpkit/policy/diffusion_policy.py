@@ -119,6 +119,15 @@ def load_diffusion_policy(path, sampler: str = "") -> DiffusionPolicy:
     cfg = from_dict(PolicyConfig, meta["policy_config"])
     model = DiffusionModel(cfg, int(meta["lowdim_dim"]), int(meta["action_dim"]))
     state = read_weights(path)
+    expected = model.state_dict()
+    for key, tensor in state.items():
+        if key in expected and tuple(tensor.shape) != tuple(expected[key].shape):
+            raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
+                             f"('{key}' has shape {tuple(tensor.shape)}, the config makes "
+                             f"{tuple(expected[key].shape)})")
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise DpkitError(f"checkpoint {resolve(path)}: weights hold NaN or inf ('{key}'); "
+                             f"the run that wrote it diverged")
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "

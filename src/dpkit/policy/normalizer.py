@@ -8,14 +8,18 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from dpkit.config import DpkitError
+
 
 class Normalizer:
     def __init__(self, stats: dict[str, dict[str, list[float]]]):
         self.stats = stats
         self._t: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         for key, s in stats.items():
-            lo = np.asarray(s["min"], dtype=np.float32)
-            hi = np.asarray(s["max"], dtype=np.float32)
+            lo = np.asarray(s["min"], dtype=np.float32).reshape(-1)
+            hi = np.asarray(s["max"], dtype=np.float32).reshape(-1)
+            if lo.shape != hi.shape:
+                raise DpkitError(f"normaliser of '{key}': {lo.size} minima but {hi.size} maxima")
             span = hi - lo
             # A constant dimension maps to 0 instead of dividing by zero.
             scale = np.where(span > 1e-8, 2.0 / np.maximum(span, 1e-8), 1.0).astype(np.float32)
@@ -30,12 +34,24 @@ class Normalizer:
             stats[key] = {"min": a.min(axis=0).tolist(), "max": a.max(axis=0).tolist()}
         return cls(stats)
 
-    def normalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
+    def _stats(self, key: str, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(scale, offset) of ``key``; a length other than the data's last dimension is
+        refused (it would broadcast silently: one value for every dimension)."""
+        if key not in self._t:
+            raise DpkitError(f"the normaliser has no statistics of '{key}' (it has {', '.join(self._t)})")
         scale, offset = self._t[key]
+        if x.ndim == 0 or x.shape[-1] != scale.numel():
+            got = x.shape[-1] if x.ndim else 0
+            raise DpkitError(f"the normaliser of '{key}' has {scale.numel()} values per step but the data "
+                             f"has {got}: the checkpoint was trained on other data")
+        return scale, offset
+
+    def normalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
+        scale, offset = self._stats(key, x)
         return x * scale.to(x) + offset.to(x)
 
     def unnormalize(self, key: str, x: torch.Tensor) -> torch.Tensor:
-        scale, offset = self._t[key]
+        scale, offset = self._stats(key, x)
         return (x - offset.to(x)) / scale.to(x)
 
     @staticmethod

@@ -52,6 +52,37 @@ class LoopConfig:
     log_every: int = 10
     threads: int = 0                  # torch threads; 0: all cores
     obs_noise: float = 0.0            # std (m) of Gaussian noise on low-dim inputs in training
+    # AdamW and the EMA update every tensor in one batched call (torch._foreach_*) instead of
+    # one call per tensor: the tiny presets' ~200 small tensors made the per-tensor loops a
+    # large share of a step (benchmarks/train_throughput.py).
+    foreach: bool = True
+
+    def validate(self) -> None:
+        """The values alone (pure: reads nothing, changes nothing); one line per mistake."""
+        def finite(name: str) -> float:
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise DpkitError(f"train.{name} must be a finite number, got {value}")
+            return value
+        for name in ("steps", "batch_size", "val_every", "ckpt_every", "log_every"):
+            if getattr(self, name) < 1:
+                raise DpkitError(f"train.{name} must be positive, got {getattr(self, name)}")
+        for name in ("warmup_steps", "val_windows", "threads"):
+            if getattr(self, name) < 0:
+                raise DpkitError(f"train.{name} must be 0 or more, got {getattr(self, name)}")
+        if finite("lr") <= 0:
+            raise DpkitError(f"train.lr must be positive, got {self.lr}")
+        for name in ("weight_decay", "obs_noise"):
+            if finite(name) < 0:
+                raise DpkitError(f"train.{name} must be 0 or more, got {getattr(self, name)}")
+        if not all(math.isfinite(b) and 0.0 <= b < 1.0 for b in self.betas):
+            raise DpkitError(f"train.betas must be two numbers in [0, 1), got {','.join(map(str, self.betas))}")
+        if finite("ema_power") <= 0:
+            raise DpkitError(f"train.ema_power must be positive, got {self.ema_power}")
+        if not 0.0 <= finite("ema_max") <= 1.0:
+            raise DpkitError(f"train.ema_max must be in [0, 1], got {self.ema_max}")
+        if not 0.0 <= finite("val_fraction") < 1.0:
+            raise DpkitError(f"train.val_fraction must be in [0, 1), got {self.val_fraction}")
 
 
 @dataclass
@@ -75,8 +106,7 @@ class TrainConfig:
         if not self.out:
             raise DpkitError("train needs --out DIR")
         self.policy.validate()
-        if self.train.steps < 1 or self.train.batch_size < 1:
-            raise DpkitError("train.steps and train.batch_size must be positive")
+        self.train.validate()
         if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
             raise DpkitError(f"--seeds must be distinct non-negative integers, got {list(self.seeds)}")
 
@@ -147,11 +177,11 @@ class Trainer:
                                             self.data.normalizer, meta)
         self.model = self.policy.model
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=loop.lr, betas=tuple(loop.betas),
-                                           weight_decay=loop.weight_decay)
+                                           weight_decay=loop.weight_decay, foreach=loop.foreach)
         self.lr_schedule = get_scheduler("cosine", self.optimizer, num_warmup_steps=loop.warmup_steps,
                                          num_training_steps=loop.steps)
         self.ema = EMAModel(self.model.parameters(), decay=loop.ema_max, min_decay=0.0, update_after_step=0,
-                            use_ema_warmup=True, inv_gamma=1.0, power=loop.ema_power)
+                            use_ema_warmup=True, inv_gamma=1.0, power=loop.ema_power, foreach=loop.foreach)
         self.step = 0
         self.seconds = 0.0
         self.last_loss = float("nan")
@@ -266,6 +296,12 @@ class Trainer:
                 self.ema.step(self.model.parameters())
                 self.step += 1
                 self.last_loss = float(loss.detach())
+                finite = math.isfinite(self.last_loss)
+                if world > 1:                      # all processes stop at the same step
+                    finite = bool(acc.gather(torch.tensor([float(finite)], device=acc.device)).all())
+                if not finite:
+                    raise DpkitError(f"training diverged: the loss is {self.last_loss} at step {self.step} "
+                                     f"(the last checkpoint is kept; try a lower --train.lr)")
                 now = time.perf_counter()
                 self.seconds += now - t_last
                 t_last = now

@@ -29,6 +29,8 @@ from dpkit.record.smooth import SmoothExpert
 SCRIPTED = ("smooth", "grid", "fast")
 TELEOP = ("teleop-sliders", "teleop-mouse")
 VARIANTS = ("push", "time-critical")
+MAX_EPISODES = 10**7        # per run: more is a typo (10^7 episodes take weeks)
+JOBS_AT_ONCE = 10_000       # attempts handed to the pool at a time (memory bound, same results)
 TIME_CRITICAL_BASE = {"expert": "fast",
                       "env": {"time_limit_s": 5.0, "action_mode": "joints", "latency": "measured"}}
 
@@ -58,6 +60,9 @@ class RecordConfig:
             raise DpkitError(f"unknown variant '{self.variant}' (known: {', '.join(VARIANTS)})")
         if self.episodes < 1:
             raise DpkitError("--episodes must be at least 1")
+        if self.episodes > MAX_EPISODES:
+            raise DpkitError(f"--episodes {self.episodes} is more than one recording takes "
+                             f"({MAX_EPISODES:,}); record in several runs (they append)")
         self.env.obs = tuple(self.obs)
         if self.vary:
             self.env.vary = tuple(self.vary)
@@ -123,6 +128,14 @@ def _episode_meta(seed: int, facts: dict) -> dict:
             "nudge": int("nudge" in events), "overshoot": int("overshoot" in events)}
 
 
+def _attempts(pool, cfg: RecordConfig, first: int, n: int):
+    """The results of attempts ``first .. first + n - 1``, in order; the jobs are made
+    ``JOBS_AT_ONCE`` at a time (``Pool.imap`` takes in its whole input at once)."""
+    for lo in range(first, first + n, JOBS_AT_ONCE):
+        jobs = [(cfg.expert, episode_seed(cfg.seed, i), i) for i in range(lo, min(lo + JOBS_AT_ONCE, first + n))]
+        yield from (pool.imap(_worker_run, jobs, chunksize=1) if pool else map(_worker_run, jobs))
+
+
 def record(cfg: RecordConfig) -> dict:
     """Add ``cfg.episodes`` episodes to the store and return a summary.
 
@@ -155,10 +168,7 @@ def record(cfg: RecordConfig) -> dict:
     try:
         while kept < cfg.episodes and attempts < max_attempts:
             n = min(cfg.episodes - kept, max_attempts - attempts)
-            jobs = [(cfg.expert, episode_seed(cfg.seed, start + attempts + i), start + attempts + i)
-                    for i in range(n)]
-            results = pool.imap(_worker_run, jobs, chunksize=1) if pool else map(_worker_run, jobs)
-            for index, seed, arrays, facts in results:
+            for index, seed, arrays, facts in _attempts(pool, cfg, start + attempts, n):
                 attempts += 1
                 succeeded += facts["success"]
                 counts[facts["strategy"]] += 1
