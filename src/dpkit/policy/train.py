@@ -52,10 +52,10 @@ class LoopConfig:
     log_every: int = 10
     threads: int = 0                  # torch threads; 0: all cores
     obs_noise: float = 0.0            # std (m) of Gaussian noise on low-dim inputs in training
-    # AdamW and the EMA update every tensor in one batched call (torch._foreach_*) instead of
-    # one call per tensor: the tiny presets' ~200 small tensors made the per-tensor loops a
-    # large share of a step (benchmarks/train_throughput.py).
-    foreach: bool = True
+    # AdamW and the EMA update all tensors in batched calls (torch._foreach_*) instead of one
+    # call per tensor. Measured on 2 CPU cores: x0.99-1.05 for tiny state, x1.00 for tiny
+    # RGB (benchmarks/results/train_throughput.json), so off: the loop stays as it was.
+    foreach: bool = False
 
     def validate(self) -> None:
         """The values alone (pure: reads nothing, changes nothing); one line per mistake."""
