@@ -10,7 +10,7 @@ from dpkit.envs.vary import parse as parse_vary
 IMAGE_KEYS = ("rgb", "seg", "wrist")          # the push-cube cameras: the one list dpkit keeps of them
 OBS_MODES = ("state",) + IMAGE_KEYS
 ACTION_MODES = ("ee_abs", "ee_rel", "joints")
-LATENCY_MODES = ("none", "measured", "fixed")
+LATENCY_MODES = ("none", "measured", "fixed", "profile")
 SEG_COLORS = ("object", "class")
 
 
@@ -32,6 +32,7 @@ class PushCubeConfig:
     time_limit_s: float | None = None
     latency: str = "none"
     fixed_latency_s: float = 0.0
+    latency_profile: str = "rtx3080-seed"   # latency "profile": a + b * NFE per call (dpkit.eval.latency)
     # Scene.
     start_x: tuple[float, float] = (0.28, 0.40)
     start_y: tuple[float, float] = (-0.35, 0.35)

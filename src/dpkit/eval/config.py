@@ -40,8 +40,9 @@ class EvalConfig:
     group: int = 8
     variant: str = "checkpoint"     # the checkpoint's env, or push | time-critical
     vary: list[str] = field(default_factory=list)   # per-episode variations (docs/generalisation.md)
-    latency: str = ""               # override: none | measured | fixed
+    latency: str = ""               # override: none | measured | fixed | profile
     fixed_latency_s: float = 0.0
+    latency_profile: str = ""       # with latency profile: a shipped name (rtx3080-seed) or a profile JSON
     env_overrides: dict[str, Any] = field(default_factory=dict)
     gym: GymConfig = field(default_factory=GymConfig)   # any gymnasium env (--env-id), docs/generic-envs.md
     names: list[str] = field(default_factory=list)
@@ -64,8 +65,11 @@ class EvalConfig:
             raise DpkitError("episodes and group must be positive, workers non-negative")
         if self.variant not in VARIANTS:
             raise DpkitError(f"unknown env '{self.variant}' (known: {', '.join(VARIANTS)})")
-        if self.latency not in ("", "none", "measured", "fixed"):
+        if self.latency not in ("", "none", "measured", "fixed", "profile"):
             raise DpkitError(f"unknown latency mode '{self.latency}'")
+        if self.latency == "profile" or self.latency_profile:
+            from dpkit.eval.latency import load_profile
+            load_profile(self.latency_profile or "rtx3080-seed")      # a bad name or file fails here, in one line
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
         if self.crash_episode < -1:
@@ -99,6 +103,8 @@ def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig | GymConfig:
         base["latency"] = cfg.latency
     if cfg.fixed_latency_s:
         base["fixed_latency_s"] = cfg.fixed_latency_s
+    if cfg.latency_profile:
+        base["latency_profile"] = cfg.latency_profile
     base["vary"] = list(cfg.vary)       # the evaluation's own, never the training data's
     base.update(cfg.env_overrides)
     images = [k for k in IMAGE_KEYS if k in meta["policy_config"]["obs"]]

@@ -7,7 +7,8 @@ processes), and every source of randomness is seeded by the episode, so results
 are reproducible whatever runs them.
 
 Time-critical envs charge each policy call's latency to the simulated clock:
-``measured`` (wall time of the call that served the env) or ``fixed``.
+``measured`` (wall time of the call that served the env), ``fixed``, or ``profile``
+(a + b * NFE of the call on a named device, :mod:`dpkit.eval.latency`).
 """
 
 from __future__ import annotations
@@ -17,11 +18,21 @@ import time
 import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
+from dpkit.eval.latency import charge, load_profile
 
 
 def _stack(obs_list: list[dict]) -> dict[str, np.ndarray]:
     keys = obs_list[0].keys()
     return {k: np.stack([o[k] for o in obs_list]) if all(k in o for o in obs_list) else None for k in keys}
+
+
+def _latency(cfg: PushCubeConfig, measured_s: float, call: dict, profile: dict | None) -> float:
+    """Simulated seconds one policy call costs the env that it served."""
+    if cfg.latency == "measured":
+        return measured_s
+    if cfg.latency == "fixed":
+        return cfg.fixed_latency_s
+    return charge(profile, int(call.get("nfe", call.get("steps", 1))), int(call.get("batch", 1)))
 
 
 def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | None = None,
@@ -31,6 +42,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
     n = len(episodes)
     assert len(envs) >= n
     cfg: PushCubeConfig = envs[0].cfg
+    profile = load_profile(cfg.latency_profile) if cfg.latency == "profile" else None
     policy.reset(n_envs=n, seeds=[s for _, s in episodes])
     obs, tracks, t0 = [None] * n, [None] * n, [0.0] * n
     for slot, (idx, seed) in enumerate(episodes):
@@ -58,8 +70,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                 if speed is not None:
                     env.speed_scale = float(speed)
                 if cfg.latency != "none":
-                    lat = charged[i] if cfg.latency == "measured" else cfg.fixed_latency_s
-                    done_early = env.advance(lat)
+                    done_early = env.advance(_latency(cfg, charged[i], tracks[i]["calls"][-1], profile))
             if done_early:
                 info = env._info()
                 terminated = info["is_success"]
