@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from dpkit.config import DpkitError
-from dpkit.data.io import declare_keys, is_image, prepare_out, store_keys
+from dpkit.data.io import check_key, declare_keys, is_image, prepare_out, store_keys
 from dpkit.data.store import EpisodeStore
 
 EXTRA = "pip install 'dpkit[lerobot]'"
@@ -103,6 +103,11 @@ def import_lerobot(src: str | Path, out: str | Path, lowdim=(), images=(), actio
     rename = dict(saved.get("keys") or {})         # LeRobot name -> dpkit name
     for name in names:
         rename.setdefault(name, name)
+        if not isinstance(rename[name], str):
+            raise DpkitError(f"{src}: meta/{DPKIT_JSON}: the store key of '{name}' is not a string")
+        check_key(rename[name], f"{src}: feature '{name}'")   # names from the source's metadata
+    if len({rename[n] for n in names}) != len(names):
+        raise DpkitError(f"{src}: two features map to one store key")
     table = ds.hf_dataset.with_format("numpy")
     episode_index = np.asarray(table["episode_index"]).reshape(-1)
     order = np.argsort(np.asarray(table["index"]).reshape(-1), kind="stable")
@@ -125,6 +130,10 @@ def import_lerobot(src: str | Path, out: str | Path, lowdim=(), images=(), actio
                              "codebase_version": ds.meta.info.get("codebase_version"),
                              "robot_type": ds.meta.info.get("robot_type")}})
     episode_meta = saved.get("episode_meta") or {}
+    if not isinstance(episode_meta, dict):
+        raise DpkitError(f"{src}: meta/{DPKIT_JSON}: episode_meta is not a mapping")
+    for name in episode_meta:
+        check_key(str(name), f"{src}: meta/{DPKIT_JSON} episode meta")
     store = None
     for e, (a, b) in enumerate(zip(starts, ends)):
         arrays = {}

@@ -20,6 +20,10 @@ from __future__ import annotations
 
 import json
 import os
+import socket
+import sys
+import time
+import weakref
 import zlib
 from pathlib import Path
 
@@ -31,6 +35,7 @@ from dpkit.config import DpkitError
 
 SCHEMA_VERSION = 1
 JOURNAL = "dpkit-append.json"
+LOCK = ".dpkit-write.lock"          # held by the one process appending (pid, host, start time)
 IMAGE_CHUNK = 64
 LOWDIM_CHUNK = 8192
 
@@ -42,6 +47,136 @@ def _atomic_write_json(path: Path, obj) -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def check_key(name: str, where: str) -> None:
+    """A name that can be a store key (``data/<key>`` or ``meta/<name>``): one path
+    component that zarr does not reserve."""
+    if (not isinstance(name, str) or not name or "/" in name or "\\" in name or "\x00" in name
+            or name.startswith(".") or name.startswith("__") or name.lower() == "zarr.json"):
+        raise DpkitError(f"{where}: {name!r} cannot be a store key (no '/', no leading '.' or '__', "
+                         f"not empty, not 'zarr.json')")
+
+
+# ---------------------------------------------------------------- the writer's lock
+_HELD: dict[str, int] = {}          # lock file -> open writers in this process
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:         # alive, another user's
+        return True
+    except (OverflowError, ValueError):
+        return False
+    return True
+
+
+def _read_lock(lock: Path) -> dict | None:
+    try:
+        info = json.loads(lock.read_text())
+        return info if isinstance(info, dict) and isinstance(info.get("pid"), int) else None
+    except (OSError, ValueError):
+        return None
+
+
+def _lock_owner(info: dict | None) -> str:
+    if info is None:
+        return "another process (unreadable lock)"
+    return f"pid {info['pid']} on {info.get('host', '?')}, since {info.get('started', '?')}"
+
+
+def acquire_write_lock(path: Path):
+    """Take ``path/.dpkit-write.lock`` (created with O_EXCL) for this process; returns a
+    function that releases it. Another live writer: one-line DpkitError naming its pid. A
+    lock whose pid is gone on this host is stale and taken over with a note on stderr.
+    Re-entrant within one process (it is one writer)."""
+    lock = Path(path) / LOCK
+    key = os.path.abspath(lock)
+    me = {"pid": os.getpid(), "host": socket.gethostname(),
+          "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "argv": " ".join(sys.argv)[:200]}
+    for _ in range(5):
+        if _HELD.get(key):
+            info = _read_lock(lock)
+            if info and info["pid"] == me["pid"] and info.get("host") == me["host"]:
+                _HELD[key] += 1
+                break
+            _HELD.pop(key, None)    # the file went away (or was replaced): take it afresh
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            info = _read_lock(lock)
+            if info is None:
+                try:                # being written right now, or garbage left by a crash
+                    age = time.time() - lock.stat().st_mtime
+                except FileNotFoundError:
+                    continue
+                if age < 10:
+                    time.sleep(0.2)
+                    info = _read_lock(lock)
+                    if info is None:
+                        raise DpkitError(f"store {path} is being written by {_lock_owner(None)}; "
+                                         f"if no dpkit writes it, remove {lock}") from None
+            if info is not None and info.get("host") != me["host"]:
+                raise DpkitError(f"store {path} is being written by {_lock_owner(info)}; "
+                                 f"if that writer is gone, remove {lock}") from None
+            if info is not None and info["pid"] == me["pid"]:
+                _HELD[key] = 0      # ours (same pid): adopt it
+                continue
+            if info is not None and _pid_alive(info["pid"]):
+                raise DpkitError(f"store {path} is being written by another writer, {_lock_owner(info)}; "
+                                 f"wait for it to finish or use another --out") from None
+            # stale: move it aside atomically (only one taker wins), then look again
+            aside = lock.with_name(f"{LOCK}.stale-{os.getpid()}")
+            try:
+                os.replace(lock, aside)
+            except FileNotFoundError:
+                continue
+            moved = _read_lock(aside)
+            if moved is not None and moved != info:      # we moved a fresh lock: put it back
+                try:
+                    os.link(aside, lock)
+                except OSError:
+                    pass
+                aside.unlink(missing_ok=True)
+                continue
+            aside.unlink(missing_ok=True)
+            print(f"note: store {path}: took over the stale write lock of {_lock_owner(info)} "
+                  f"(that process is gone)", file=sys.stderr)
+            continue
+        with os.fdopen(fd, "w") as f:
+            json.dump(me, f)
+            f.flush()
+            os.fsync(f.fileno())
+        _HELD[key] = 1
+        break
+    else:
+        raise DpkitError(f"store {path}: cannot take the write lock {lock}")
+    done = []
+
+    def release() -> None:          # once only
+        if not done:
+            done.append(True)
+            _release_write_lock(key, me["pid"])
+    return release
+
+
+def _release_write_lock(key: str, pid: int) -> None:
+    if os.getpid() != pid:          # a forked child: the lock is its parent's
+        return
+    n = _HELD.get(key, 0) - 1
+    if n > 0:
+        _HELD[key] = n
+        return
+    _HELD.pop(key, None)
+    info = _read_lock(Path(key))
+    if info is not None and info["pid"] == pid and info.get("host") == socket.gethostname():
+        try:
+            os.unlink(key)
+        except OSError:
+            pass
 
 
 def episode_checksum(arrays: dict[str, np.ndarray]) -> int:
@@ -61,27 +196,66 @@ class EpisodeStore:
         self.writable = writable
         self._committed: tuple[int, int] | None = None   # (steps, episodes) when a journal hides a tail
         self._ends = np.asarray(group["meta/episode_ends"][:], dtype=np.int64)
+        self._unlock = None     # a weakref.finalize releasing the write lock (writers only)
+
+    def _hold_lock(self, release) -> None:
+        self._unlock = weakref.finalize(self, release)     # also at exit, on Ctrl-C and exceptions
+
+    def close(self) -> None:
+        """Release the write lock (a writer); reading stays possible."""
+        if self._unlock is not None:
+            self._unlock()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
     # ------------------------------------------------------------ open/create
     @classmethod
-    def create(cls, path: str | Path, attrs: dict, overwrite: bool = False) -> "EpisodeStore":
+    def create(cls, path: str | Path, attrs: dict, overwrite: bool = False, lock: bool = False) -> "EpisodeStore":
+        """A new store. With ``lock`` the directory is claimed atomically (a second creator
+        gets "already exists") and this process holds the write lock (see :meth:`open`)."""
         path = Path(path)
         if path.exists() and not overwrite:
             raise DpkitError(f"store already exists: {path}")
+        if lock and not overwrite:
+            try:
+                path.mkdir(parents=True)
+            except FileExistsError:
+                raise DpkitError(f"store already exists: {path}") from None
         group = zarr.open_group(LocalStore(path), mode="w", zarr_format=3)
+        release = acquire_write_lock(path) if lock else None
         group.attrs.update({"schema_version": SCHEMA_VERSION, "format": "dpkit-episodes", **attrs})
         group.create_group("data")
         meta = group.create_group("meta")
         meta.create_array("episode_ends", shape=(0,), chunks=(LOWDIM_CHUNK,), dtype="int64")
         meta.create_array("episode_crc", shape=(0,), chunks=(LOWDIM_CHUNK,), dtype="int64")
-        return cls(path, group, writable=True)
+        store = cls(path, group, writable=True)
+        if release is not None:
+            store._hold_lock(release)
+        return store
 
     @classmethod
     def open(cls, path: str | Path, mode: str = "r", verify: bool = False) -> "EpisodeStore":
-        """Open and validate a store. ``mode`` is "r" or "a" (append)."""
+        """Open and validate a store. ``mode`` is "r" or "a" (append). Appending takes the
+        store's write lock (``.dpkit-write.lock``) before anything is read or rolled back; a
+        second writer is refused in one line. ``close()`` (or the end of the process)
+        releases it."""
         path = Path(path)
         if not (path / "zarr.json").is_file():
             raise DpkitError(f"not a dpkit store (no zarr.json): {path}")
+        release = acquire_write_lock(path) if mode != "r" else None
+        try:
+            return cls._open(path, mode, verify, release)
+        except BaseException:
+            if release is not None:
+                release()
+            raise
+
+    @classmethod
+    def _open(cls, path: Path, mode: str, verify: bool, release) -> "EpisodeStore":
         try:
             group = zarr.open_group(LocalStore(path, read_only=(mode == "r")), mode="r" if mode == "r" else "r+")
             attrs = dict(group.attrs)
@@ -92,6 +266,8 @@ class EpisodeStore:
             raise DpkitError(f"store {path} has schema version {version!r}; this dpkit reads version {SCHEMA_VERSION}")
         try:
             store = cls(path, group, writable=(mode != "r"))
+            if release is not None:
+                store._hold_lock(release)
             store._apply_journal(mode)
             store.validate(verify=verify)
         except DpkitError:
@@ -210,11 +386,101 @@ class EpisodeStore:
                 if episode_checksum(ep) != int(crcs[i]):
                     raise DpkitError(f"{where}: episode {i} fails its checksum (corrupted data)")
 
+    def check_before_training(self, loaded: dict[str, np.ndarray] | None = None) -> None:
+        """A cheap integrity check for every training start (``dpkit train``).
+
+        1. Every chunk file the committed rows need is present (a directory listing; zarr
+           reads a missing chunk as zeros). Where one is missing, the episodes it covers
+           are checked against ``meta/episode_crc`` (a chunk that was never written
+           because it was all fill value passes; a deleted one fails).
+        2. Every episode's CRC is recomputed from the arrays already in memory
+           (``loaded``, as read by :meth:`load`) plus the other low-dim arrays (read here);
+           only when an unread array is an image array (3+ dims, not used by the policy)
+           does this step leave it out and skip the CRC (step 1 still covers it).
+        """
+        where = f"store {self.path}"
+        loaded = dict(loaded or {})
+        n, ends = self.n_steps, self._ends
+        has_crc = "episode_crc" in self.meta_keys
+        crcs = self.meta("episode_crc") if has_crc else None
+        suspect: dict[int, str] = {}
+        for key in self.keys:
+            missing = self._missing_chunks(key, n)
+            for lo, hi, name in missing:
+                first = int(np.searchsorted(ends, lo, side="right"))
+                last = int(np.searchsorted(ends, hi - 1, side="right"))
+                for e in range(first, min(last, self.n_episodes - 1) + 1):
+                    suspect.setdefault(e, f"data/{key} chunk {name} is missing")
+        if suspect and not has_crc:
+            e, why = next(iter(sorted(suspect.items())))
+            raise DpkitError(f"{where}: {why} (episode {e}; the store has no checksums to tell zeros from loss)")
+        for e, why in sorted(suspect.items()):
+            try:
+                ep = self.episode(e)
+            except Exception as exc:
+                raise DpkitError(f"{where}: cannot read episode {e}: {_first_line(exc)}") from None
+            if episode_checksum(ep) != int(crcs[e]):
+                raise DpkitError(f"{where}: episode {e} fails its checksum: {why}; restore or re-record the store")
+        if not has_crc:
+            return
+        for key in self.keys:
+            if key not in loaded:
+                arr = self.group["data"][key]
+                if arr.ndim >= 3:
+                    return      # an unused image array: reading it would cost more than training start should
+                try:
+                    loaded[key] = np.asarray(arr[:n])
+                except Exception as exc:
+                    raise DpkitError(f"{where}: cannot read data/{key}: {_first_line(exc)}") from None
+        start = 0
+        for e, end in enumerate(ends.tolist()):
+            crc = 0
+            for key in sorted(loaded):
+                crc = zlib.crc32(np.ascontiguousarray(loaded[key][start:end]).data, crc)
+            if crc != int(crcs[e]):
+                raise DpkitError(f"{where}: episode {e} fails its checksum (corrupted data); "
+                                 f"restore or re-record the store")
+            start = end
+
+    def _missing_chunks(self, key: str, n: int) -> list[tuple[int, int, str]]:
+        """(first row, end row, chunk name) of each chunk of ``data/key`` that rows ``:n``
+        need and that has no file (zarr v3 default chunk keys, whole rows per chunk)."""
+        arr = self.group["data"][key]
+        if n == 0:
+            return []
+        rows = arr.chunks[0]
+        enc = getattr(arr.metadata, "chunk_key_encoding", None)
+        if (tuple(arr.chunks[1:]) != tuple(arr.shape[1:]) or getattr(enc, "separator", "/") != "/"
+                or getattr(enc, "name", "default") != "default"):
+            return []           # a layout this check does not know: the CRC step still runs
+        folder = self.path / "data" / key / "c"
+        tail = ("0",) * (arr.ndim - 1)
+        out = []
+        for i in range((n + rows - 1) // rows):
+            name = "/".join(("c", str(i)) + tail)
+            if not folder.joinpath(str(i), *tail).is_file():
+                out.append((i * rows, min((i + 1) * rows, n), name))
+        return out
+
     # ------------------------------------------------------------ writing
     def append_episode(self, arrays: dict[str, np.ndarray], meta: dict[str, float] | None = None) -> int:
         """Append one episode atomically; returns its index."""
         if not self.writable:
             raise DpkitError(f"store {self.path} is open read-only")
+        if not arrays:
+            raise DpkitError("an episode needs at least one array")
+        for key in arrays:
+            check_key(key, f"store {self.path}: episode array")
+        for name in (meta or {}):
+            check_key(name, f"store {self.path}: episode meta")
+            if name == "episode_ends":
+                raise DpkitError(f"store {self.path}: episode meta '{name}' is the store's own")
+        undeclared = [k for k in _declared_keys(self.attrs) if k not in arrays]
+        if undeclared:
+            raise DpkitError(f"store {self.path}: the episode lacks the declared key '{undeclared[0]}' "
+                             f"(it has {', '.join(sorted(arrays))})")
+        if any(np.ndim(v) == 0 for v in arrays.values()):
+            raise DpkitError("an episode's arrays need a time axis (a scalar was given)")
         lengths = {len(v) for v in arrays.values()}
         if len(lengths) != 1 or 0 in lengths:
             raise DpkitError("an episode needs arrays of one common, non-zero length")
@@ -279,6 +545,16 @@ class EpisodeStore:
         journal = self.path / JOURNAL
         if journal.exists():
             journal.unlink()
+
+
+def _declared_keys(attrs: dict) -> list[str]:
+    """The data keys a store's attributes declare (``observation_keys``, ``action_key``)."""
+    obs = attrs.get("observation_keys")
+    if not isinstance(obs, dict):
+        return []
+    keys = [k for group in ("lowdim", "image") for k in (obs.get(group) or []) if isinstance(k, str)]
+    action = attrs.get("action_key", "action")
+    return keys + ([action] if isinstance(action, str) and action else [])
 
 
 def read_attrs(path: str | Path) -> dict:

@@ -38,7 +38,13 @@ class PolicyData:
         if store.n_episodes < 1:
             raise DpkitError(f"store {store.path} has no episodes")
         self.cfg = cfg
-        self.arrays = store.load(need)
+        try:
+            self.arrays = store.load(need)
+        except Exception as exc:    # an unreadable chunk (codec error)
+            raise DpkitError(f"store {store.path}: cannot read its data: {type(exc).__name__}: "
+                             f"{(str(exc).strip().splitlines() or [''])[0]}") from None
+        # a deleted or corrupted chunk reads as zeros or garbage: check before training on it
+        store.check_before_training(self.arrays)
         for key in list(cfg.lowdim_keys) + [cfg.action_key]:
             if self.arrays[key].ndim != 2:
                 raise DpkitError(f"store {store.path}: data/{key} has shape {self.arrays[key].shape[1:]} per step; "

@@ -82,15 +82,17 @@ def _open_or_create(cfg: GymRecordConfig, env: GymEnv) -> EpisodeStore:
              "observation_keys": {"lowdim": [k for k in env.obs_map if k not in images], "image": images},
              "action_key": "action", "fps": env.fps or None}
     path = cfg.out
-    try:
-        store = EpisodeStore.open(path, mode="a")
-    except DpkitError:
-        from pathlib import Path
-        if Path(path).exists():
-            raise
-        return EpisodeStore.create(path, attrs)
+    from pathlib import Path
+    if not Path(path).exists():
+        try:
+            return EpisodeStore.create(path, attrs, lock=True)     # holds the write lock
+        except DpkitError:
+            if not Path(path).exists():
+                raise
+    store = EpisodeStore.open(path, mode="a")                       # holds the write lock
     old = store.attrs.get("gym", {})
     if old.get("env_id") != cfg.gym.env_id or old.get("obs") != env.obs_map:
+        store.close()
         raise DpkitError(f"store {path} was recorded in '{old.get('env_id')}' with obs {old.get('obs')}; "
                          f"use another --out")
     return store
@@ -119,13 +121,25 @@ def run_episode(env: GymEnv, expert, seed: int) -> tuple[dict[str, np.ndarray], 
 
 
 def record_gym(cfg: GymRecordConfig) -> dict:
-    from tqdm import tqdm
-
     cfg.validate()
     env = GymEnv(cfg.gym)
     expert = load_expert(cfg.expert)
-    store = _open_or_create(cfg, env)
-    start = int(store.attrs.get("attempts", 0))
+    try:
+        store = _open_or_create(cfg, env)
+    except BaseException:
+        env.close()
+        raise
+    try:
+        return _record_gym_into(store, cfg, env, expert)
+    finally:
+        store.close()
+
+
+def _record_gym_into(store: EpisodeStore, cfg: GymRecordConfig, env: GymEnv, expert) -> dict:
+    from tqdm import tqdm
+
+    from dpkit.record.session import next_attempt
+    start = next_attempt(store)
     t0 = time.perf_counter()
     successes, kept = 0, 0
     try:
@@ -134,7 +148,8 @@ def record_gym(cfg: GymRecordConfig) -> dict:
             arrays, facts = run_episode(env, expert, seed)
             successes += facts["success"]
             if facts["success"] or cfg.keep_failed:
-                store.append_episode(arrays, {"seed": int(seed), "success": int(facts["success"]),
+                store.append_episode(arrays, {"seed": int(seed), "attempt": start + i,
+                                              "success": int(facts["success"]),
                                               "steps": int(facts["steps"]), "return": float(facts["return"])})
                 kept += 1
     finally:

@@ -23,7 +23,7 @@ from dpkit.stats import wilson_interval
 from dpkit.provenance import versions
 from dpkit.seeding import episode_seed
 from dpkit.record.grid import GridExpert
-from dpkit.record.session import STRATEGIES, log_session, open_or_create, record_step
+from dpkit.record.session import STRATEGIES, log_session, next_attempt, open_or_create, record_step
 from dpkit.record.smooth import SmoothExpert
 
 SCRIPTED = ("smooth", "grid", "fast")
@@ -121,9 +121,9 @@ def _worker_run(job: tuple[str, int, int]):
     return index, seed, arrays, facts
 
 
-def _episode_meta(seed: int, facts: dict) -> dict:
+def _episode_meta(seed: int, facts: dict, attempt: int) -> dict:
     events = facts["events"]
-    return {"seed": int(seed), "success": int(facts["success"]), "steps": int(facts["steps"]),
+    return {"seed": int(seed), "attempt": int(attempt), "success": int(facts["success"]), "steps": int(facts["steps"]),
             "strategy": STRATEGIES.index(facts["strategy"]),
             "nudge": int("nudge" in events), "overshoot": int("overshoot" in events)}
 
@@ -150,8 +150,15 @@ def record(cfg: RecordConfig) -> dict:
     if cfg.expert in TELEOP:
         from dpkit.record.teleop import record_teleop
         return record_teleop(cfg)
-    store = open_or_create(cfg.out, cfg.env)
-    start = int(store.attrs.get("attempts", 0))
+    store = open_or_create(cfg.out, cfg.env)      # holds the store's write lock until store.close()
+    try:
+        return _record_into(store, cfg, tqdm)
+    finally:
+        store.close()
+
+
+def _record_into(store, cfg: RecordConfig, tqdm) -> dict:
+    start = next_attempt(store)
     workers = max(1, cfg.workers or os.cpu_count() or 1)
     max_attempts = 3 * cfg.episodes + 20
     counts = {s: 0 for s in STRATEGIES}
@@ -173,7 +180,7 @@ def record(cfg: RecordConfig) -> dict:
                 succeeded += facts["success"]
                 counts[facts["strategy"]] += 1
                 if (facts["success"] or cfg.keep_failed) and kept < cfg.episodes:
-                    store.append_episode(arrays, _episode_meta(seed, facts))
+                    store.append_episode(arrays, _episode_meta(seed, facts, index))
                     kept += 1
                     bar.update(1)
                 bar.set_postfix(success=f"{succeeded}/{attempts}")

@@ -22,12 +22,19 @@ STRATEGIES = ("direct", "forward_sideways", "sideways_forward", "teleop")
 
 def open_or_create(path: str, env: PushCubeConfig) -> EpisodeStore:
     """The store at ``path`` to append to, created when it does not exist; an existing
-    store must have been recorded with the same env config."""
+    store must have been recorded with the same env config. The store comes back holding
+    its write lock (a second recorder is refused in one line); ``store.close()`` releases it."""
     attrs = {"env_config": to_dict(env), "action_mode": env.action_mode,
              "strategy_names": list(STRATEGIES), "attempts": 0, "recordings": [],
              "vary": describe_vary(env.vary)}
-    if os.path.exists(path):
-        store = EpisodeStore.open(path, mode="a")
+    if not os.path.exists(path):
+        try:
+            return EpisodeStore.create(path, attrs, lock=True)
+        except DpkitError:
+            if not os.path.exists(path):
+                raise           # not a race with another creator: a real error
+    store = EpisodeStore.open(path, mode="a")
+    try:
         old = store.attrs.get("env_config", {})
         try:                    # a store from before a field existed holds that field's default
             old = to_dict(from_dict(PushCubeConfig, old))
@@ -36,8 +43,21 @@ def open_or_create(path: str, env: PushCubeConfig) -> EpisodeStore:
         if old != to_dict(env):
             diff = sorted(k for k in set(old) | set(to_dict(env)) if old.get(k) != to_dict(env).get(k))
             raise DpkitError(f"cannot append to {path}: its env config differs in {', '.join(diff)}")
-        return store
-    return EpisodeStore.create(path, attrs)
+    except BaseException:
+        store.close()
+        raise
+    return store
+
+
+def next_attempt(store: EpisodeStore) -> int:
+    """The attempt index a new recording starts at: after the last attempt the store
+    counted (``attempts``, written when a session ends) and after the largest
+    ``meta/attempt`` it holds (written with every episode, so it survives kill -9 and
+    SIGTERM): episode seeds never repeat."""
+    start = int(store.attrs.get("attempts", 0) or 0)
+    if store.n_episodes and "attempt" in store.meta_keys:
+        start = max(start, int(np.max(store.meta("attempt"))) + 1)
+    return start
 
 
 def record_step(env, obs: dict, target: np.ndarray, steps: dict[str, list]):
