@@ -188,11 +188,18 @@ class Runner:
         done = steps.step(kind).done
         if (done and (out / done).exists()) or (steps.step(kind).store and out.exists()):
             return True
+        if kind in _REPLACES_OWN and out.exists() and "resume" not in body:
+            body = {**body, "overwrite": True}    # its own unfinished (or, for report, earlier) output
         cfg = self.build(kind, body, out)
         result = steps.run_step(kind, cfg)       # eval resumes by itself
         if kind == "report":
             print(f"report: {result['html']}")
         return False
+
+
+# Steps whose command refuses an existing output without --overwrite (dpkit.outputs); the
+# experiment's own are replaced (only if dpkit wrote them as the same kind).
+_REPLACES_OWN = ("train", "distill", "adapt", "score", "report")
 
 
 def _trained(run: Path, steps: int) -> bool:

@@ -69,6 +69,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     if not (run / "policy" / "policy.json").exists() or _steps(run) < cfg.train_steps:
         if (run / "train_state").exists():
             tcfg.resume = str(run)             # an interrupted quickstart goes on where it stopped
+        else:
+            tcfg.overwrite = True              # its own unfinished run (only a dpkit training is replaced)
         train(tcfg)
     times["train_s"] = time.perf_counter() - t
 
@@ -76,8 +78,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     student = out / "student"
     dcfg = from_dict(DistillConfig, merge({"teacher": str(run), "out": str(student), "method": cfg.distill_method,
                                            "steps_per_stage": cfg.distill_steps_per_stage, "seed": cfg.seed,
-                                           "progress": cfg.progress}, cfg.distill_overrides))
-    if not (student / "policy" / "policy.json").exists():
+                                           "progress": cfg.progress, "overwrite": True}, cfg.distill_overrides))
+    if not (student / "policy" / "policy.json").exists():        # its own unfinished one is replaced
         distill(dcfg)
     times["distill_s"] = time.perf_counter() - t
 
@@ -97,7 +99,7 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     times["eval_s"] = time.perf_counter() - t
 
     rep = write_report(ReportConfig(results=[str(ev), str(out / "eval-teacher-k1"), str(out / "eval-student")],
-                                    out=str(out / "report"), title="dpkit quickstart"))
+                                    out=str(out / "report"), title="dpkit quickstart", overwrite=True))
     total = sum(times.values())
     print(f"\nquickstart done in {total / 60:.1f} min "
           + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in times.items()))

@@ -11,6 +11,7 @@ from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
 from dpkit.adapt.criticality import CriticalityEstimator
 from dpkit.config import DpkitError, from_dict, save_config
 from dpkit.data.store import EpisodeStore
+from dpkit.outputs import prepare_output
 from dpkit.policy.base import Policy
 from dpkit.policy.checkpoint import POLICY_SCHEMA, read_meta, resolve, write_dir_atomically
 
@@ -24,6 +25,7 @@ class AdaptConfig:
     data: str = ""              # default: the policy's training store
     prober: str = ""            # confidence: the policy drawing cheap samples (default: the base)
     adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
+    overwrite: bool = False     # replace an earlier adapt output in --out (only one dpkit wrote)
 
     def validate(self) -> None:
         if not self.policy or not self.out:
@@ -54,6 +56,7 @@ def make_adaptive(cfg: AdaptConfig) -> dict:
     new_meta.update({"kind": "adaptive", "base": str(base), "prober": str(resolve(cfg.prober)) if cfg.prober else "",
                      "adaptive": asdict(cfg.adaptive)})
     files["policy.json"] = {"format": "dpkit-policy", "schema_version": POLICY_SCHEMA, **new_meta}
+    prepare_output(cfg.out, "adapt", cfg.overwrite, inputs=[cfg.policy, cfg.data, cfg.prober])
     write_dir_atomically(out, files)
     if cfg.adaptive.source == "coverage":
         est.save(out)

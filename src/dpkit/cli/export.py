@@ -35,10 +35,13 @@ class Config:
 
 
 def run(cfg: Config) -> int:
+    from dpkit.outputs import check_output, write_marker
+    check_output(cfg.out, "export", cfg.overwrite, inputs=[cfg.data])  # before anything is removed
     if cfg.format == "lerobot":
         from dpkit.data.lerobot import export_lerobot
         out = export_lerobot(cfg.data, cfg.out, fps=cfg.fps, task=cfg.task, video=cfg.video,
                              overwrite=cfg.overwrite, exclude=cfg.exclude)
+        write_marker(out, "export")
     else:
         from dpkit.data.io import export_npz
         out = export_npz(cfg.data, cfg.out, overwrite=cfg.overwrite, exclude=cfg.exclude)

@@ -40,6 +40,8 @@ def run(cfg: Config) -> int:
     fmt = cfg.format
     if fmt == "auto":
         fmt = "lerobot" if (Path(cfg.src) / "meta" / "info.json").is_file() else "npz"
+    from dpkit.outputs import check_output
+    check_output(cfg.out, "store", cfg.overwrite, inputs=[cfg.src])    # before any source is read
     args = dict(lowdim=cfg.lowdim, images=cfg.images, action=cfg.action, overwrite=cfg.overwrite)
     if fmt == "lerobot":
         from dpkit.data.lerobot import import_lerobot

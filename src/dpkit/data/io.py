@@ -16,7 +16,6 @@ timestamps, indices).
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +23,7 @@ import numpy as np
 from dpkit.config import DpkitError
 from dpkit.data.store import EpisodeStore
 from dpkit.envs.config import IMAGE_KEYS
+from dpkit.outputs import prepare_output, write_marker
 
 DATASET_JSON = "dataset.json"
 NOT_OBSERVATIONS = {"reward", "rewards", "done", "dones", "terminated", "truncated", "terminal", "timeout",
@@ -81,13 +81,12 @@ def check_key(name: str, where: str) -> None:
                          f"not 'zarr.json')")
 
 
-def prepare_out(out: str | Path, overwrite: bool, what: str) -> Path:
-    out = Path(out)
-    if out.exists():
-        if not overwrite:
-            raise DpkitError(f"{what} already exists: {out} (use --overwrite)")
-        shutil.rmtree(out) if out.is_dir() else out.unlink()
-    return out
+def prepare_out(out: str | Path, overwrite: bool, what: str, inputs=()) -> Path:
+    """Make ``out`` ready for a new store (``what="store"``) or export folder, and leave
+    it absent (the writer creates it): an existing output is refused without
+    ``overwrite`` and replaced with it only if dpkit wrote one of the same kind; an
+    output overlapping ``inputs`` is refused (:func:`dpkit.outputs.prepare_output`)."""
+    return prepare_output(out, "store" if what == "store" else "export", overwrite, inputs, create=False)
 
 
 def _meta_value(value: np.ndarray, where: str):
@@ -146,7 +145,7 @@ def import_npz(src: str | Path, out: str | Path, lowdim=(), images=(), action: s
         attrs.update(declare_keys(first[0], lowdim, images, action))
     attrs = {k: v for k, v in attrs.items() if k not in _STORE_OWN}
     attrs["source"] = {"format": "npz", "path": str(src), "files": len(files)}
-    store = EpisodeStore.create(prepare_out(out, overwrite, "store"), attrs)
+    store = EpisodeStore.create(prepare_out(out, overwrite, "store", inputs=[src]), attrs)
     for path in files:
         data, meta = first if path == files[0] else read_npz(path)
         try:
@@ -158,8 +157,9 @@ def import_npz(src: str | Path, out: str | Path, lowdim=(), images=(), action: s
 
 def export_npz(data: str | Path, out: str | Path, overwrite: bool = False, exclude=()) -> Path:
     store = EpisodeStore.open(data)
-    out = prepare_out(out, overwrite, "export folder")
+    out = prepare_out(out, overwrite, "export folder", inputs=[data])
     out.mkdir(parents=True)
+    write_marker(out, "export")
     metas = {name: store.meta(name) for name in store.meta_keys if name != "episode_crc"}
     width = max(6, len(str(store.n_episodes)))
     for i in range(store.n_episodes):

@@ -27,6 +27,7 @@ class DistillConfig:
 
     teacher: str = ""
     out: str = ""
+    overwrite: bool = False            # replace an earlier distillation in --out (only one dpkit wrote)
     method: str = "progressive"
     data: str = ""                     # default: the teacher's training store
     seed: int = 0

@@ -20,6 +20,7 @@ from dpkit.distill.consistency import consistency_distill
 from dpkit.distill.core import store_batches
 from dpkit.distill.progressive import progressive
 from dpkit.distill.temperature import temperature_distill, temperature_schedule
+from dpkit.outputs import prepare_output
 from dpkit.policy.checkpoint import git_commit, resolve
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy, load_diffusion_policy
@@ -83,7 +84,7 @@ def distill(cfg: DistillConfig) -> dict:
     torch.manual_seed(cfg.seed)
     print(f"distilling {resolve(cfg.teacher)} ({teacher.parameters:,} parameters) by '{cfg.method}' "
           f"on {data_path}", flush=True)
-    out = Path(cfg.out)
+    out = prepare_output(cfg.out, "distill", cfg.overwrite, inputs=[cfg.teacher, data_path])
     t0 = time.perf_counter()
     history: list[dict] = []
 

@@ -15,6 +15,7 @@ as failures) and the evaluation goes on.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ from dpkit.eval.config import EvalConfig, env_config_for, make_entries
 from dpkit.eval.episodes import read_episodes
 from dpkit.eval.summary import json_text, summarize, write_summary
 from dpkit.eval.workers import run_groups
+from dpkit.outputs import output_kind, write_marker
 from dpkit.seeding import episode_seed
 
 __all__ = ["EvalConfig", "evaluate"]
@@ -54,6 +56,23 @@ def _prior_summaries(path: Path) -> dict[str, dict]:
         return {}
 
 
+def checkpoint_fingerprint(path: str | Path, meta: dict | None = None) -> str:
+    """Identifies a checkpoint by its content (every file of its folder, names and bytes;
+    an adaptive policy's base too), not by its folder name."""
+    h = hashlib.sha256()
+    folder = Path(path)
+    for f in sorted(x for x in folder.rglob("*") if x.is_file()):
+        h.update(f.relative_to(folder).as_posix().encode() + b"\0")
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    for ref in ("base", "prober"):
+        other = (meta or {}).get(ref)
+        if other and Path(other).is_dir() and Path(other).resolve() != folder.resolve():
+            h.update(f"{ref}:{checkpoint_fingerprint(other)}".encode())
+    return h.hexdigest()[:16]
+
+
 def evaluate(cfg: EvalConfig) -> dict:
     from tqdm import tqdm
 
@@ -68,6 +87,11 @@ def evaluate(cfg: EvalConfig) -> dict:
     saved = out / "eval_config.yaml"
     if saved.exists():
         _check_resumable(saved, cfg)
+    found = output_kind(out)
+    if found not in (None, "eval"):
+        raise DpkitError(f"--out {out} holds a dpkit {found} output, not an evaluation; use another --out")
+    if found is None:
+        write_marker(out, "eval")
     save_config(cfg, saved)
     entries = make_entries(cfg)
     seeds = [(i, episode_seed(cfg.seed, i)) for i in range(cfg.episodes)]
@@ -80,16 +104,26 @@ def evaluate(cfg: EvalConfig) -> dict:
         pdir = out / entry.name
         pdir.mkdir(exist_ok=True)
         ep_path = pdir / "episodes.jsonl"
+        fp = checkpoint_fingerprint(entry.checkpoint, entry.meta)
         records = {r["episode"]: r for r in read_episodes(ep_path) if r["episode"] < cfg.episodes}
+        # Resume keys on the checkpoint's content: episodes of another checkpoint of the same
+        # name are run again (records written before fingerprints were kept are trusted).
+        stale = [i for i, r in records.items() if r.get("checkpoint_fingerprint", fp) != fp]
+        if stale:
+            print(f"{entry.name}: the checkpoint {entry.checkpoint} differs from the one of the {len(stale)} "
+                  f"earlier episodes in {pdir}; they are run again", flush=True)
+            records = {i: r for i, r in records.items() if i not in stale}
+            prior.pop(entry.name, None)
         ep_path.write_text("".join(json.dumps(r) + "\n" for r in records.values()))
         todo = [(g, eps) for g, eps in all_groups if any(i not in records for i, _ in eps)]
         bar = tqdm(total=cfg.episodes, initial=len(records), desc=f"eval {entry.name}", unit="ep",
                    disable=not cfg.progress)
         log = open(ep_path, "a")
 
-        def on_result(res, log=log, records=records, bar=bar):
+        def on_result(res, log=log, records=records, bar=bar, fp=fp):
             if res["episode"] in records:
                 return
+            res["checkpoint_fingerprint"] = fp
             records[res["episode"]] = res
             log.write(json.dumps(res) + "\n")
             log.flush()
@@ -109,6 +143,7 @@ def evaluate(cfg: EvalConfig) -> dict:
             elapsed = prior[entry.name].get("eval_seconds", elapsed)
         ordered = [records[i] for i in sorted(records)]
         summary = summarize(entry, ordered, bench, elapsed, env_cfg, cfg)
+        summary["checkpoint_fingerprint"] = fp
         summaries.append(summary)
         (pdir / "summary.json").write_text(json_text(summary))
         write_summary(summary_path, cfg, summaries)

@@ -94,6 +94,7 @@ class TrainConfig:
     seed: int = 0
     seeds: tuple[int, ...] = ()       # several: one run per seed in OUT/seed-<s>/ (``seed`` is then unused)
     resume: str = ""
+    overwrite: bool = False           # replace an earlier training in --out (only one dpkit wrote); else --resume
     progress: bool = True
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     train: LoopConfig = field(default_factory=LoopConfig)
@@ -369,11 +370,34 @@ def resolved(cfg: TrainConfig) -> TrainConfig:
 
 
 def train(cfg: TrainConfig) -> dict:
+    from accelerate import PartialState
+
+    from dpkit.outputs import check_output, prepare_output
+
     cfg = resolved(cfg)
+    if not cfg.resume:
+        # A new run: an existing --out is refused (or, with --overwrite, replaced if it is an
+        # earlier dpkit training); every process checks before the main one changes anything.
+        state = PartialState()
+        check_output(cfg.out, "train", cfg.overwrite, inputs=[cfg.data])
+        state.wait_for_everyone()
+        if state.is_main_process:
+            prepare_output(cfg.out, "train", cfg.overwrite, inputs=[cfg.data])
+        state.wait_for_everyone()
     if cfg.seeds:
         return train_seeds(cfg)
     trainer = Trainer(cfg)
     if cfg.resume:
+        # Resume only on the store the run started on (its saved policy records the fingerprint).
+        try:
+            saved = json.loads((Path(cfg.resume) / "policy" / "policy.json").read_text())
+            saved = (saved.get("dataset") or {}).get("fingerprint")
+        except (OSError, ValueError, AttributeError):
+            saved = None             # no policy saved yet: nothing to compare with
+        if saved and saved != trainer.data.fingerprint:
+            raise DpkitError(f"cannot resume {cfg.resume}: the store {cfg.data} changed since the run started "
+                             f"(fingerprint {trainer.data.fingerprint}, the run's {saved}); "
+                             f"train a new run with another --out")
         trainer.load(Path(cfg.resume))
     return trainer.run()
 

@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from dpkit.config import DpkitError, save_config  # noqa: E402
 from dpkit.eval.seeds import seed_groups  # noqa: E402
+from dpkit.outputs import check_output, prepare_output  # noqa: E402
 
 
 @dataclass
@@ -37,6 +38,7 @@ class ReportConfig:
     # `dpkit score` outputs (dirs or scores.json): a policy trained on a scored store
     # gets that store's data-quality scores as rows beside its success rate.
     scores: list[str] = field(default_factory=list)
+    overwrite: bool = False          # replace an earlier report in --out (only one dpkit wrote)
 
     def validate(self) -> None:
         if not self.results:
@@ -271,10 +273,10 @@ SEED_NOTE = ("Policies whose names differ only in a seed-<s> token are one polic
 
 
 def write_report(cfg: ReportConfig) -> dict:
+    check_output(cfg.out, "report", cfg.overwrite, inputs=[*cfg.results, *cfg.scores])
     policies = load_results(cfg.results)
     attach_quality(policies, cfg.scores)
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output(cfg.out, "report", cfg.overwrite, inputs=[*cfg.results, *cfg.scores])
     groups = attach_seed_groups(policies)
     seeds = seed_table(groups) if groups else []
     rows = table(policies)

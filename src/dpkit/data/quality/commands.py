@@ -17,6 +17,7 @@ from dpkit.config import DpkitError, save_config
 from dpkit.data.quality.config import SCORES, QualityConfig
 from dpkit.data.quality.filtering import filter_store
 from dpkit.data.quality.scores import QualityResult, score_store
+from dpkit.outputs import check_inputs, check_output, prepare_output
 
 
 @dataclass
@@ -27,6 +28,7 @@ class ScoreConfig(QualityConfig):
     out: str = ""
     names: list[str] = field(default_factory=list)   # labels; default: the store folder names
     no_figure: bool = False
+    overwrite: bool = False                          # replace an earlier score output (only one dpkit wrote)
 
     def validate(self) -> None:
         super().validate()
@@ -61,11 +63,10 @@ def score_stores(cfg: ScoreConfig) -> tuple[dict, list[QualityResult], Path | No
     ``{"stores": {name: <one-store object>}, "order": [names]}``.
     """
     out = Path(cfg.out)
-    if out.exists() and not out.is_dir():
-        raise DpkitError(f"--out {out} exists and is not a directory")
+    check_output(out, "score", cfg.overwrite, inputs=cfg.data)
     names = store_names(cfg.data, cfg.names)
     results = [score_store(path, cfg, name=name) for path, name in zip(cfg.data, names)]
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_output(out, "score", cfg.overwrite, inputs=cfg.data)
     if len(results) == 1:
         doc = results[0].to_json()
     else:
@@ -110,6 +111,7 @@ def filter_command(cfg: FilterConfig) -> dict:
     Returns :func:`filter_store`'s summary with ``scores_after``, the dataset scores
     of the new store, added.
     """
+    check_inputs(cfg.out, [cfg.data])            # filter never overwrites (filter_store refuses)
     summary = filter_store(cfg.data, cfg.out, cfg.by, cfg.drop_worst, cfg, start_box=cfg.drop_start_box)
     save_config(cfg, os.path.join(cfg.out, "filter_config.yaml"))
     summary["scores_after"] = score_store(cfg.out, cfg).dataset
