@@ -31,7 +31,8 @@ from pathlib import Path
 import torch
 
 from dpkit import seeding
-from dpkit.policy.train import Trainer, _batch_windows, resolved, train_config
+from dpkit.policy.train import Trainer, _batch_windows
+from dpkit.policy.train_config import resolved, train_config
 from dpkit.provenance import versions
 
 VARIANTS = ("before", "foreach", "threads1", "bf16", "compile")

@@ -109,7 +109,7 @@ def test_store_inputs_from_declared_keys():
 
 def test_train_config_reads_the_store_declarations(tmp_path):
     from dpkit.data.store import EpisodeStore
-    from dpkit.policy.train import TrainConfig, resolved
+    from dpkit.policy.train_config import TrainConfig, resolved
     _toy_store(tmp_path / "a.zarr")
     given = TrainConfig(data=str(tmp_path / "a.zarr"), out=str(tmp_path / "run"))
     given.validate()                                           # pure: reads nothing, changes nothing

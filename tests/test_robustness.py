@@ -139,7 +139,7 @@ def test_bad_training_numbers_are_one_line(tmp_path, capsys, flag, value, says):
 
 
 def test_train_validation_is_pure():
-    from dpkit.policy.train import TrainConfig
+    from dpkit.policy.train_config import TrainConfig
     cfg = TrainConfig(data="/nonexistent/store.zarr", out="/nonexistent/run")    # no file is read
     before = repr(cfg)
     cfg.validate()

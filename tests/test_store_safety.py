@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,7 +14,9 @@ import pytest
 
 from conftest import SMALL_POLICY, run_cli
 from dpkit.config import DpkitError
-from dpkit.data.store import LOCK, EpisodeStore
+from dpkit.data.integrity import check_before_training
+from dpkit.data.lock import LOCK
+from dpkit.data.store import EpisodeStore
 
 RECORD = [sys.executable, "-m", "dpkit", "record", "--workers", "1", "--progress", "false"]
 
@@ -222,8 +223,8 @@ def test_training_check_passes_a_never_written_zero_chunk_and_catches_a_changed_
     _state_store(path, episodes=2, zeros=True)
     assert not (path / "data" / "reward" / "c").exists() or not any((path / "data" / "reward" / "c").rglob("*[0-9]"))
     store = EpisodeStore.open(path)
-    store.check_before_training(store.load(["pos", "action"]))      # zeros never written: fine
+    check_before_training(store, store.load(["pos", "action"]))      # zeros never written: fine
     loaded = store.load(["pos", "action"])
     loaded["pos"][5, 0] += 1.0                                       # what a bit flip that decodes gives
     with pytest.raises(DpkitError, match="episode 0 fails its checksum"):
-        store.check_before_training(loaded)
+        check_before_training(store, loaded)

@@ -41,7 +41,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     from dpkit.distill.run import distill
     from dpkit.eval.config import EvalConfig
     from dpkit.eval.evaluate import evaluate
-    from dpkit.policy.train import train, train_config
+    from dpkit.policy.train import train
+    from dpkit.policy.train_config import train_config
     from dpkit.record.recorder import RecordConfig, record
     from dpkit.report.report import ReportConfig, write_report
 

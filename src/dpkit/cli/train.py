@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dpkit.policy.train import ALIASES, TrainConfig, train, train_config
+from dpkit.policy.train import train
+from dpkit.policy.train_config import ALIASES, TrainConfig, train_config
 
 Config = TrainConfig
 build = train_config          # the preset (or the resumed run's config) below the given values

@@ -20,9 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
-import sys
-import time
 import weakref
 import zlib
 from pathlib import Path
@@ -32,10 +29,10 @@ import zarr
 from zarr.storage import LocalStore
 
 from dpkit.config import DpkitError
+from dpkit.data.lock import acquire_write_lock
 
 SCHEMA_VERSION = 1
 JOURNAL = "dpkit-append.json"
-LOCK = ".dpkit-write.lock"          # held by the one process appending (pid, host, start time)
 IMAGE_CHUNK = 64
 LOWDIM_CHUNK = 8192
 
@@ -56,127 +53,6 @@ def check_key(name: str, where: str) -> None:
             or name.startswith(".") or name.startswith("__") or name.lower() == "zarr.json"):
         raise DpkitError(f"{where}: {name!r} cannot be a store key (no '/', no leading '.' or '__', "
                          f"not empty, not 'zarr.json')")
-
-
-# ---------------------------------------------------------------- the writer's lock
-_HELD: dict[str, int] = {}          # lock file -> open writers in this process
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:         # alive, another user's
-        return True
-    except (OverflowError, ValueError):
-        return False
-    return True
-
-
-def _read_lock(lock: Path) -> dict | None:
-    try:
-        info = json.loads(lock.read_text())
-        return info if isinstance(info, dict) and isinstance(info.get("pid"), int) else None
-    except (OSError, ValueError):
-        return None
-
-
-def _lock_owner(info: dict | None) -> str:
-    if info is None:
-        return "another process (unreadable lock)"
-    return f"pid {info['pid']} on {info.get('host', '?')}, since {info.get('started', '?')}"
-
-
-def acquire_write_lock(path: Path):
-    """Take ``path/.dpkit-write.lock`` (created with O_EXCL) for this process; returns a
-    function that releases it. Another live writer: one-line DpkitError naming its pid. A
-    lock whose pid is gone on this host is stale and taken over with a note on stderr.
-    Re-entrant within one process (it is one writer)."""
-    lock = Path(path) / LOCK
-    key = os.path.abspath(lock)
-    me = {"pid": os.getpid(), "host": socket.gethostname(),
-          "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "argv": " ".join(sys.argv)[:200]}
-    for _ in range(5):
-        if _HELD.get(key):
-            info = _read_lock(lock)
-            if info and info["pid"] == me["pid"] and info.get("host") == me["host"]:
-                _HELD[key] += 1
-                break
-            _HELD.pop(key, None)    # the file went away (or was replaced): take it afresh
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            info = _read_lock(lock)
-            if info is None:
-                try:                # being written right now, or garbage left by a crash
-                    age = time.time() - lock.stat().st_mtime
-                except FileNotFoundError:
-                    continue
-                if age < 10:
-                    time.sleep(0.2)
-                    info = _read_lock(lock)
-                    if info is None:
-                        raise DpkitError(f"store {path} is being written by {_lock_owner(None)}; "
-                                         f"if no dpkit writes it, remove {lock}") from None
-            if info is not None and info.get("host") != me["host"]:
-                raise DpkitError(f"store {path} is being written by {_lock_owner(info)}; "
-                                 f"if that writer is gone, remove {lock}") from None
-            if info is not None and info["pid"] == me["pid"]:
-                _HELD[key] = 0      # ours (same pid): adopt it
-                continue
-            if info is not None and _pid_alive(info["pid"]):
-                raise DpkitError(f"store {path} is being written by another writer, {_lock_owner(info)}; "
-                                 f"wait for it to finish or use another --out") from None
-            # stale: move it aside atomically (only one taker wins), then look again
-            aside = lock.with_name(f"{LOCK}.stale-{os.getpid()}")
-            try:
-                os.replace(lock, aside)
-            except FileNotFoundError:
-                continue
-            moved = _read_lock(aside)
-            if moved is not None and moved != info:      # we moved a fresh lock: put it back
-                try:
-                    os.link(aside, lock)
-                except OSError:
-                    pass
-                aside.unlink(missing_ok=True)
-                continue
-            aside.unlink(missing_ok=True)
-            print(f"note: store {path}: took over the stale write lock of {_lock_owner(info)} "
-                  f"(that process is gone)", file=sys.stderr)
-            continue
-        with os.fdopen(fd, "w") as f:
-            json.dump(me, f)
-            f.flush()
-            os.fsync(f.fileno())
-        _HELD[key] = 1
-        break
-    else:
-        raise DpkitError(f"store {path}: cannot take the write lock {lock}")
-    done = []
-
-    def release() -> None:          # once only
-        if not done:
-            done.append(True)
-            _release_write_lock(key, me["pid"])
-    return release
-
-
-def _release_write_lock(key: str, pid: int) -> None:
-    if os.getpid() != pid:          # a forked child: the lock is its parent's
-        return
-    n = _HELD.get(key, 0) - 1
-    if n > 0:
-        _HELD[key] = n
-        return
-    _HELD.pop(key, None)
-    info = _read_lock(Path(key))
-    if info is not None and info["pid"] == pid and info.get("host") == socket.gethostname():
-        try:
-            os.unlink(key)
-        except OSError:
-            pass
 
 
 def episode_checksum(arrays: dict[str, np.ndarray]) -> int:
@@ -385,82 +261,6 @@ class EpisodeStore:
                     raise DpkitError(f"{where}: cannot read episode {i}: {_first_line(exc)}") from None
                 if episode_checksum(ep) != int(crcs[i]):
                     raise DpkitError(f"{where}: episode {i} fails its checksum (corrupted data)")
-
-    def check_before_training(self, loaded: dict[str, np.ndarray] | None = None) -> None:
-        """A cheap integrity check for every training start (``dpkit train``).
-
-        1. Every chunk file the committed rows need is present (a directory listing; zarr
-           reads a missing chunk as zeros). Where one is missing, the episodes it covers
-           are checked against ``meta/episode_crc`` (a chunk that was never written
-           because it was all fill value passes; a deleted one fails).
-        2. Every episode's CRC is recomputed from the arrays already in memory
-           (``loaded``, as read by :meth:`load`) plus the other low-dim arrays (read here);
-           only when an unread array is an image array (3+ dims, not used by the policy)
-           does this step leave it out and skip the CRC (step 1 still covers it).
-        """
-        where = f"store {self.path}"
-        loaded = dict(loaded or {})
-        n, ends = self.n_steps, self._ends
-        has_crc = "episode_crc" in self.meta_keys
-        crcs = self.meta("episode_crc") if has_crc else None
-        suspect: dict[int, str] = {}
-        for key in self.keys:
-            missing = self._missing_chunks(key, n)
-            for lo, hi, name in missing:
-                first = int(np.searchsorted(ends, lo, side="right"))
-                last = int(np.searchsorted(ends, hi - 1, side="right"))
-                for e in range(first, min(last, self.n_episodes - 1) + 1):
-                    suspect.setdefault(e, f"data/{key} chunk {name} is missing")
-        if suspect and not has_crc:
-            e, why = next(iter(sorted(suspect.items())))
-            raise DpkitError(f"{where}: {why} (episode {e}; the store has no checksums to tell zeros from loss)")
-        for e, why in sorted(suspect.items()):
-            try:
-                ep = self.episode(e)
-            except Exception as exc:
-                raise DpkitError(f"{where}: cannot read episode {e}: {_first_line(exc)}") from None
-            if episode_checksum(ep) != int(crcs[e]):
-                raise DpkitError(f"{where}: episode {e} fails its checksum: {why}; restore or re-record the store")
-        if not has_crc:
-            return
-        for key in self.keys:
-            if key not in loaded:
-                arr = self.group["data"][key]
-                if arr.ndim >= 3:
-                    return      # an unused image array: reading it would cost more than training start should
-                try:
-                    loaded[key] = np.asarray(arr[:n])
-                except Exception as exc:
-                    raise DpkitError(f"{where}: cannot read data/{key}: {_first_line(exc)}") from None
-        start = 0
-        for e, end in enumerate(ends.tolist()):
-            crc = 0
-            for key in sorted(loaded):
-                crc = zlib.crc32(np.ascontiguousarray(loaded[key][start:end]).data, crc)
-            if crc != int(crcs[e]):
-                raise DpkitError(f"{where}: episode {e} fails its checksum (corrupted data); "
-                                 f"restore or re-record the store")
-            start = end
-
-    def _missing_chunks(self, key: str, n: int) -> list[tuple[int, int, str]]:
-        """(first row, end row, chunk name) of each chunk of ``data/key`` that rows ``:n``
-        need and that has no file (zarr v3 default chunk keys, whole rows per chunk)."""
-        arr = self.group["data"][key]
-        if n == 0:
-            return []
-        rows = arr.chunks[0]
-        enc = getattr(arr.metadata, "chunk_key_encoding", None)
-        if (tuple(arr.chunks[1:]) != tuple(arr.shape[1:]) or getattr(enc, "separator", "/") != "/"
-                or getattr(enc, "name", "default") != "default"):
-            return []           # a layout this check does not know: the CRC step still runs
-        folder = self.path / "data" / key / "c"
-        tail = ("0",) * (arr.ndim - 1)
-        out = []
-        for i in range((n + rows - 1) // rows):
-            name = "/".join(("c", str(i)) + tail)
-            if not folder.joinpath(str(i), *tail).is_file():
-                out.append((i * rows, min((i + 1) * rows, n), name))
-        return out
 
     # ------------------------------------------------------------ writing
     def append_episode(self, arrays: dict[str, np.ndarray], meta: dict[str, float] | None = None) -> int:

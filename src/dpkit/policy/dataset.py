@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from dpkit.config import DpkitError
+from dpkit.data.integrity import check_before_training
 from dpkit.data.store import EpisodeStore
 from dpkit.data.windows import split_episodes, window_indices
 from dpkit.policy.config import PolicyConfig
@@ -44,7 +45,7 @@ class PolicyData:
             raise DpkitError(f"store {store.path}: cannot read its data: {type(exc).__name__}: "
                              f"{(str(exc).strip().splitlines() or [''])[0]}") from None
         # a deleted or corrupted chunk reads as zeros or garbage: check before training on it
-        store.check_before_training(self.arrays)
+        check_before_training(store, self.arrays)
         for key in list(cfg.lowdim_keys) + [cfg.action_key]:
             if self.arrays[key].ndim != 2:
                 raise DpkitError(f"store {store.path}: data/{key} has shape {self.arrays[key].shape[1:]} per step; "
