@@ -8,7 +8,7 @@ import zlib
 import numpy as np
 
 from dpkit.config import DpkitError
-from dpkit.data.store import _first_line, episode_checksum
+from dpkit.data.store import _first_line
 
 
 def check_before_training(store, loaded: dict[str, np.ndarray] | None = None) -> None:
@@ -40,12 +40,7 @@ def check_before_training(store, loaded: dict[str, np.ndarray] | None = None) ->
         e, why = next(iter(sorted(suspect.items())))
         raise DpkitError(f"{where}: {why} (episode {e}; the store has no checksums to tell zeros from loss)")
     for e, why in sorted(suspect.items()):
-        try:
-            ep = store.episode(e)
-        except Exception as exc:
-            raise DpkitError(f"{where}: cannot read episode {e}: {_first_line(exc)}") from None
-        if episode_checksum(ep) != int(crcs[e]):
-            raise DpkitError(f"{where}: episode {e} fails its checksum: {why}; restore or re-record the store")
+        store.check_episode(e, int(crcs[e]), f": {why}; restore or re-record the store")
     if not has_crc:
         return
     for key in store.keys:

@@ -255,12 +255,16 @@ class EpisodeStore:
         if verify:
             crcs = self.meta("episode_crc")
             for i in range(self.n_episodes):
-                try:
-                    ep = self.episode(i)
-                except Exception as exc:
-                    raise DpkitError(f"{where}: cannot read episode {i}: {_first_line(exc)}") from None
-                if episode_checksum(ep) != int(crcs[i]):
-                    raise DpkitError(f"{where}: episode {i} fails its checksum (corrupted data)")
+                self.check_episode(i, int(crcs[i]))
+
+    def check_episode(self, i: int, crc: int, detail: str = " (corrupted data)") -> None:
+        """One-line error when episode ``i`` cannot be read or its checksum is not ``crc``."""
+        try:
+            ep = self.episode(i)
+        except Exception as exc:
+            raise DpkitError(f"store {self.path}: cannot read episode {i}: {_first_line(exc)}") from None
+        if episode_checksum(ep) != crc:
+            raise DpkitError(f"store {self.path}: episode {i} fails its checksum{detail}")
 
     # ------------------------------------------------------------ writing
     def append_episode(self, arrays: dict[str, np.ndarray], meta: dict[str, float] | None = None) -> int:
