@@ -115,6 +115,7 @@ def _refuse_then_replace(argv, out, kind, capsys):
     assert not (out / "old.txt").exists() and output_kind(out) == kind
 
 
+@pytest.mark.slow
 def test_distill_refuses_and_replaces_its_own(tiny_policy, tmp_path, capsys):
     _refuse_then_replace(["distill", str(tiny_policy), "--steps_per_stage", "1", "--start_steps", "2",
                           "--batch_size", "8", "--progress", "false"], tmp_path / "d", "distill", capsys)
@@ -167,6 +168,7 @@ def test_train_resume_refuses_a_changed_store(tiny_policy, tmp_path, capsys):
     assert _checksums(run) == before
 
 
+@pytest.mark.slow
 def test_eval_resume_keys_on_the_checkpoint_not_its_name(tiny_policy, tmp_path, capsys):
     from safetensors.torch import load_file, save_file
 

@@ -60,6 +60,7 @@ def _state_store(path, episodes=3, T=20, zeros=False):
 
 
 # ---------------------------------------------------------------- 1. the write lock
+@pytest.mark.slow
 def test_concurrent_record_second_refused(tmp_path, capsys):
     out = tmp_path / "same.zarr"
     first = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "4"],
@@ -117,6 +118,7 @@ def test_live_lock_refused_in_process_and_released_on_errors(tmp_path):
     assert not (path / LOCK).exists()
 
 
+@pytest.mark.slow
 def test_ctrl_c_releases_the_lock(tmp_path):
     out = tmp_path / "c.zarr"
     proc = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "20"],
@@ -133,6 +135,7 @@ def test_ctrl_c_releases_the_lock(tmp_path):
 
 
 # ---------------------------------------------------------------- 2. resumed recordings
+@pytest.mark.slow
 def test_record_after_kill9_repeats_no_seed(tmp_path, capsys):
     from dpkit.record.recorder import RecordConfig, record
     out = tmp_path / "r.zarr"
