@@ -7,7 +7,7 @@ from dpkit.adapt.run import AdaptConfig, make_adaptive
 Config = AdaptConfig
 POSITIONAL = "policy"
 USAGE = "POLICY --out DIR [--adaptive.source coverage|confidence] [--adaptive.base_steps K] " \
-        "[--adaptive.max_steps K] [--adaptive.min_speed S]"
+        "[--adaptive.max_steps K] [--adaptive.min_speed S] [--overwrite]"
 
 
 def run(cfg: AdaptConfig) -> int:

@@ -14,7 +14,7 @@ from pathlib import Path
 from dpkit.data.quality import SCORES, ScoreConfig, score_stores
 
 USAGE = ("DATA.zarr [DATA.zarr ...] --out DIR [--names a,b] [--regions.belt_width 0.05] "
-         "[--smoothness.path ee|ee_target|cube] [--coverage.path cube|ee] [--no-figure]")
+         "[--smoothness.path ee|ee_target|cube] [--coverage.path cube|ee] [--no-figure] [--overwrite]")
 POSITIONAL = "data"
 Config = ScoreConfig
 
