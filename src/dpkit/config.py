@@ -180,6 +180,13 @@ def to_dict(cfg) -> dict:
     return conv(cfg)
 
 
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (for one-line errors), or the name of its
+    type when it has no message."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def load_recipe(path: str | Path) -> dict:
     """Read a YAML or JSON recipe file into a mapping (never executes anything)."""
     path = Path(path)
@@ -189,8 +196,7 @@ def load_recipe(path: str | Path) -> dict:
         text = path.read_text()
         data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
     except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).strip().splitlines()[0]
-        raise DpkitError(f"cannot parse recipe {path}: {first}") from None
+        raise DpkitError(f"cannot parse recipe {path}: {first_line(exc)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -30,5 +30,5 @@ def load_policy(path: str | Path, sampler: str = "") -> Policy:
         prober = load_policy(meta["prober"]) if meta.get("prober") else None
         return load_adaptive(resolve(path), meta, base, prober)
     if kind in ("diffusion", "consistency"):
-        return load_diffusion_policy(path, sampler=sampler)
+        return load_diffusion_policy(path, sampler=sampler, meta=meta)
     raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")

@@ -7,8 +7,7 @@ import zlib
 
 import numpy as np
 
-from dpkit.config import DpkitError
-from dpkit.data.store import _first_line
+from dpkit.config import DpkitError, first_line
 
 
 def check_before_training(store, loaded: dict[str, np.ndarray] | None = None) -> None:
@@ -51,7 +50,7 @@ def check_before_training(store, loaded: dict[str, np.ndarray] | None = None) ->
             try:
                 loaded[key] = np.asarray(arr[:n])
             except Exception as exc:
-                raise DpkitError(f"{where}: cannot read data/{key}: {_first_line(exc)}") from None
+                raise DpkitError(f"{where}: cannot read data/{key}: {first_line(exc)}") from None
     start = 0
     for e, end in enumerate(ends.tolist()):
         crc = 0

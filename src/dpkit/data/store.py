@@ -28,7 +28,7 @@ import numpy as np
 import zarr
 from zarr.storage import LocalStore
 
-from dpkit.config import DpkitError
+from dpkit.config import DpkitError, first_line
 from dpkit.data.lock import acquire_write_lock
 
 SCHEMA_VERSION = 1
@@ -136,7 +136,7 @@ class EpisodeStore:
             group = zarr.open_group(LocalStore(path, read_only=(mode == "r")), mode="r" if mode == "r" else "r+")
             attrs = dict(group.attrs)
         except Exception as exc:  # zarr raises many types for broken metadata
-            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {_first_line(exc)}") from None
+            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {first_line(exc)}") from None
         version = attrs.get("schema_version")
         if version != SCHEMA_VERSION:
             raise DpkitError(f"store {path} has schema version {version!r}; this dpkit reads version {SCHEMA_VERSION}")
@@ -151,7 +151,7 @@ class EpisodeStore:
         except KeyError as exc:
             raise DpkitError(f"store {path} lacks {exc}") from None
         except Exception as exc:  # broken metadata or chunks: zarr/json/codec errors
-            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {_first_line(exc)}") from None
+            raise DpkitError(f"cannot read store {path}: {type(exc).__name__}: {first_line(exc)}") from None
         return store
 
     def _apply_journal(self, mode: str) -> None:
@@ -244,7 +244,7 @@ class EpisodeStore:
                 try:
                     values = np.asarray(arr[:n])
                 except Exception as exc:
-                    raise DpkitError(f"{where}: cannot read data/{key}: {_first_line(exc)}") from None
+                    raise DpkitError(f"{where}: cannot read data/{key}: {first_line(exc)}") from None
                 finite = np.isfinite(values.reshape(len(values), -1)).all(axis=1)
                 if not finite.all():
                     idx = int(np.nonzero(~finite)[0][0])
@@ -262,7 +262,7 @@ class EpisodeStore:
         try:
             ep = self.episode(i)
         except Exception as exc:
-            raise DpkitError(f"store {self.path}: cannot read episode {i}: {_first_line(exc)}") from None
+            raise DpkitError(f"store {self.path}: cannot read episode {i}: {first_line(exc)}") from None
         if episode_checksum(ep) != crc:
             raise DpkitError(f"store {self.path}: episode {i} fails its checksum{detail}")
 
@@ -370,8 +370,3 @@ def read_attrs(path: str | Path) -> dict:
         return {}
     attrs = doc.get("attributes") if isinstance(doc, dict) else None
     return dict(attrs) if isinstance(attrs, dict) else {}
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__

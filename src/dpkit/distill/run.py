@@ -21,7 +21,7 @@ from dpkit.distill.core import store_batches
 from dpkit.distill.progressive import progressive
 from dpkit.distill.temperature import temperature_distill, temperature_schedule
 from dpkit.outputs import prepare_output
-from dpkit.policy.checkpoint import git_commit, resolve
+from dpkit.policy.checkpoint import git_commit, nonfinite_key, resolve
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy, load_diffusion_policy
 from dpkit.provenance import versions
@@ -62,10 +62,10 @@ def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: Distil
 
 def check_finite(model: torch.nn.Module, what: str) -> None:
     """Refuse to save a model whose weights hold NaN or inf (a diverged run)."""
-    for key, tensor in model.state_dict().items():
-        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
-            raise DpkitError(f"distillation diverged: the {what}'s weights hold NaN or inf ('{key}'); "
-                             f"it is not saved (try a lower --lr)")
+    key = nonfinite_key(model.state_dict())
+    if key is not None:
+        raise DpkitError(f"distillation diverged: the {what}'s weights hold NaN or inf ('{key}'); "
+                         f"it is not saved (try a lower --lr)")
 
 
 def distill(cfg: DistillConfig) -> dict:

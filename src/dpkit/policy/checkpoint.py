@@ -19,7 +19,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from dpkit.config import DpkitError
+from dpkit.config import DpkitError, first_line
 
 POLICY_SCHEMA = 2
 READABLE_SCHEMAS = (1, 2)
@@ -139,8 +139,15 @@ def read_weights(path: str | Path, file: str = WEIGHTS) -> dict[str, torch.Tenso
     try:
         return load_file(str(f))
     except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise DpkitError(f"cannot read {f} (truncated or corrupted safetensors?): {first}") from None
+        raise DpkitError(f"cannot read {f} (truncated or corrupted safetensors?): {first_line(exc)}") from None
+
+
+def nonfinite_key(tensors: dict[str, torch.Tensor]) -> str | None:
+    """The name of the first floating-point tensor holding NaN or inf, or None."""
+    for key, tensor in tensors.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            return key
+    return None
 
 
 def size_mb(path: str | Path) -> float:

@@ -7,7 +7,7 @@ import torch
 
 from dpkit.config import DpkitError, from_dict, to_dict
 from dpkit.policy.base import Policy
-from dpkit.policy.checkpoint import read_meta, read_weights, resolve, save_policy
+from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, resolve, save_policy
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
 from dpkit.policy.features import lowdim_feature
@@ -109,10 +109,11 @@ class DiffusionPolicy(Policy):
         return cls(cfg, DiffusionModel(cfg, lowdim_dim, action_dim), normalizer, meta)
 
 
-def load_diffusion_policy(path, sampler: str = "") -> DiffusionPolicy:
+def load_diffusion_policy(path, sampler: str = "", meta: dict | None = None) -> DiffusionPolicy:
     """A diffusion policy checkpoint (a teacher or any distilled student); ``sampler``
-    replaces the one its config names. Other kinds are loaded by :mod:`dpkit.factory`."""
-    meta = read_meta(path)
+    replaces the one its config names; ``meta``: its JSON when the caller has read it
+    already. Other kinds are loaded by :mod:`dpkit.factory`."""
+    meta = read_meta(path) if meta is None else meta
     kind = meta.get("kind", "diffusion")
     if kind != "diffusion":
         raise DpkitError(f"checkpoint {resolve(path)} holds a '{kind}' policy, not a diffusion policy")
@@ -125,9 +126,10 @@ def load_diffusion_policy(path, sampler: str = "") -> DiffusionPolicy:
             raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
                              f"('{key}' has shape {tuple(tensor.shape)}, the config makes "
                              f"{tuple(expected[key].shape)})")
-        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
-            raise DpkitError(f"checkpoint {resolve(path)}: weights hold NaN or inf ('{key}'); "
-                             f"the run that wrote it diverged")
+    bad = nonfinite_key(state)
+    if bad is not None:
+        raise DpkitError(f"checkpoint {resolve(path)}: weights hold NaN or inf ('{bad}'); "
+                         f"the run that wrote it diverged")
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
