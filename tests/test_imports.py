@@ -14,12 +14,13 @@ FLOORS = {
     "record": 3, "policy": 3,
     "distill": 4, "adapt": 4,
     "factory": 5,                 # the one loader of any checkpoint
-    "eval": 6,
-    "report": 7,
-    "steps": 8,                   # names the steps' functions as strings, imports none of them
-    "experiment": 9, "quickstart": 9,
-    "cli": 10,
-    "__main__": 11,
+    "serve": 6,                   # the policy server (loads through factory) and RemotePolicy (eval uses it)
+    "eval": 7,
+    "report": 8,
+    "steps": 9,                   # names the steps' functions as strings, imports none of them
+    "experiment": 10, "quickstart": 10,
+    "cli": 11,
+    "__main__": 12,
 }
 
 

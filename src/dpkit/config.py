@@ -244,17 +244,27 @@ def fold_aliases(data: dict, aliases: dict[str, str]) -> dict:
     return out
 
 
-def _bool_path(cls, dotted: str) -> bool:
-    """Whether a dotted key names a bool field (so ``--flag`` alone means true)."""
+def _field_type(cls, dotted: str):
+    """The type of the field a dotted key names, or None."""
     node = cls
     for part in dotted.split("."):
         if not dataclasses.is_dataclass(node):
-            return False
+            return None
         hints = _field_types(node)
         if part not in hints:
-            return False
+            return None
         node = hints[part]
-    return node is bool
+    return node
+
+
+def _bool_path(cls, dotted: str) -> bool:
+    """Whether a dotted key names a bool field (so ``--flag`` alone means true)."""
+    return _field_type(cls, dotted) is bool
+
+
+def _list_path(cls, dotted: str) -> bool:
+    """Whether a dotted key names a list field (so ``--key a --key b`` means ``a,b``)."""
+    return get_origin(_field_type(cls, dotted)) is list
 
 
 def parse_args(cls, argv: list[str], positional: str | None = None,
@@ -272,6 +282,7 @@ def parse_args(cls, argv: list[str], positional: str | None = None,
     overrides: dict = {}
     recipe: dict = {}
     bare: list[str] = []
+    given: dict[str, Any] = {}
     i = 0
     while i < len(argv):
         tok = argv[i]
@@ -291,7 +302,11 @@ def parse_args(cls, argv: list[str], positional: str | None = None,
                     i += 1
             if key == "config":
                 recipe = merge(recipe, load_recipe(val))
+            elif key in given and _list_path(cls, key) and isinstance(val, str):
+                given[key] = f"{given[key]},{val}"          # a repeated list option adds to it
+                _set_dotted(overrides, key, given[key])
             else:
+                given[key] = val
                 _set_dotted(overrides, key, val)
         else:
             bare.append(tok)

@@ -9,6 +9,7 @@ base (and prober) are loaded here first and handed to :mod:`dpkit.adapt`.
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 from dpkit.config import DpkitError
@@ -32,3 +33,20 @@ def load_policy(path: str | Path, sampler: str = "") -> Policy:
     if kind in ("diffusion", "consistency"):
         return load_diffusion_policy(path, sampler=sampler, meta=meta)
     raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")
+
+
+def checkpoint_fingerprint(path: str | Path, meta: dict | None = None) -> str:
+    """Identifies a checkpoint by its content (every file of its folder, names and bytes;
+    an adaptive policy's base too), not by its folder name."""
+    h = hashlib.sha256()
+    folder = Path(path)
+    for f in sorted(x for x in folder.rglob("*") if x.is_file()):
+        h.update(f.relative_to(folder).as_posix().encode() + b"\0")
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    for ref in ("base", "prober"):
+        other = (meta or {}).get(ref)
+        if other and Path(other).is_dir() and Path(other).resolve() != folder.resolve():
+            h.update(f"{ref}:{checkpoint_fingerprint(other)}".encode())
+    return h.hexdigest()[:16]

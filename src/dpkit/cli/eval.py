@@ -1,6 +1,8 @@
 """dpkit eval CKPT [CKPT...] --episodes N --steps K[,K...] --env push|time-critical --workers W --seed S --out DIR
 
-Any gymnasium env: --env-id ID [--env-module M] and the gym.* mapping (docs/generic-envs.md)."""
+Any gymnasium env: --env-id ID [--env-module M] and the gym.* mapping (docs/generic-envs.md).
+A policy server (dpkit serve) in place of or beside checkpoints: --remote HOST:PORT, repeatable
+(docs/policy-server.md)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,8 @@ from dpkit.eval.evaluate import evaluate
 Config = EvalConfig
 POSITIONAL = "checkpoints"
 ALIASES = {"env": "variant", "env_id": "gym.env_id", "env_module": "gym.env_module"}
-USAGE = "CKPT [CKPT...] --out DIR [--episodes N] [--steps K[,K...]] [--sampler NAME] [--env push|time-critical] " \
+USAGE = "CKPT [CKPT...] | --remote HOST:PORT [--remote HOST:PORT ...] --out DIR [--episodes N] " \
+        "[--steps K[,K...]] [--sampler NAME] [--env push|time-critical] " \
         "[--workers W] [--group G] [--seed S] [--vary SET|KEY=VALUE[,...]] " \
         "[--env-id GYM_ID [--env-module M] [--gym.obs.KEY SOURCE ...]]"
 
