@@ -6,7 +6,7 @@ from dpkit.report.report import ReportConfig, write_report
 
 Config = ReportConfig
 POSITIONAL = "results"
-USAGE = "RESULT_DIR [RESULT_DIR...] --out DIR [--title TEXT] [--scores SCORE_DIR ...] [--overwrite]"
+USAGE = "RESULT_DIR [RESULT_DIR...] --out DIR [--title TEXT] [--scores SCORE_DIR ...] [--overwrite] [--self_contained]"
 
 
 def run(cfg: ReportConfig) -> int:

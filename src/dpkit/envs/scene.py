@@ -9,6 +9,10 @@ from dpkit.envs.config import PushCubeConfig
 
 ROBOT_SEG_COLOR = (235, 235, 235)
 BACKGROUND_SEG_COLOR = (0, 0, 0)
+# The overview camera of episode videos (dpkit.eval.video): the whole arm, every cube start
+# (x 0.28-0.40, y +-0.35) and the target, seen from the front right. Fixed: a varied
+# ``camera_eye`` moves the policy's camera, never this one.
+VIDEO_EYE, VIDEO_TARGET, VIDEO_FOV = (1.0, -0.55, 0.95), (0.25, 0.0, 0.3), 60.0
 
 
 def _rgba(rgb, alpha: float = 1.0) -> list[float]:
@@ -97,6 +101,13 @@ class Cameras:
         if want_seg:
             out["seg"] = seg
         return out
+
+    def video(self, size: int = 256) -> np.ndarray:
+        """The overview camera of episode videos (``VIDEO_EYE``), RGB, ``size`` x ``size``."""
+        view = self.c.computeViewMatrix(list(VIDEO_EYE), list(VIDEO_TARGET), [0, 0, 1])
+        proj = self.c.computeProjectionMatrixFOV(VIDEO_FOV, 1.0, 0.05, 4.0)
+        rgb, _ = self._shoot(size, view, proj, False)
+        return rgb
 
     def wrist(self, hand_pos, hand_orn) -> np.ndarray:
         rot = np.asarray(self.c.getMatrixFromQuaternion(hand_orn)).reshape(3, 3)

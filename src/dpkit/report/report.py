@@ -6,6 +6,12 @@ intervals, the trajectory plots of each evaluation) are embedded as base64 PNG, 
 the HTML file can be mailed or archived on its own. Policies trained with several
 seeds (names differing only in ``seed-<s>``, dpkit.eval.seeds) get the mean and spread
 across seeds beside their intervals, and a table of their own.
+
+The page opens with a summary (the best policy by success, its Wilson interval against
+the runner-up's, its time per chunk). Episode videos of an evaluation
+(``dpkit eval --videos N``, :mod:`dpkit.eval.video`) are shown as ``<video>`` elements
+with their posters: copied into ``OUT/videos/`` and linked (move the report folder as a
+whole), or with ``self_contained`` inlined as base64 data URIs.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ import html
 import json
 import math
 import os
+import re
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -39,6 +47,9 @@ class ReportConfig:
     # gets that store's data-quality scores as rows beside its success rate.
     scores: list[str] = field(default_factory=list)
     overwrite: bool = False          # replace an earlier report in --out (only one dpkit wrote)
+    # Episode videos inlined in report.html as base64 (one file to mail; large); default:
+    # copied into OUT/videos/ and linked.
+    self_contained: bool = False
 
     def validate(self) -> None:
         if not self.results:
@@ -267,6 +278,90 @@ def seed_table(groups: list[dict]) -> list[list[str]]:
     return rows
 
 
+def _chunk_ms(p: dict):
+    return (p.get("latency_ms") or {}).get("mean")
+
+
+def summary(policies: list[dict]) -> list[tuple[str, str]]:
+    """The first screen: (question, answer) for "which policy is best", "how sure are we"
+    and "how fast is it". Best by success rate; equal rates: the faster one."""
+    if not policies:
+        return []
+    inf = float("inf")
+    ranked = sorted(policies, key=lambda p: (-p["success_rate"], _chunk_ms(p) if _chunk_ms(p) is not None else inf))
+    best = ranked[0]
+    lo, hi = best["ci95"]
+    n = best.get("episodes")
+    out = [("Best policy", f"{best['name']}: success {100 * best['success_rate']:.1f} % (95 % Wilson interval "
+                           f"{_fmt(best['ci95'], 'ci')} %" + (f", {n} episodes)" if n else ")"))]
+    if len(ranked) > 1:
+        second = ranked[1]
+        gap = 100 * (best["success_rate"] - second["success_rate"])
+        overlap = second["ci95"][1] >= lo
+        verdict = ("the intervals overlap: with these episodes the lead is not established (evaluate more "
+                   "episodes, or compare on the same episodes)") if overlap else \
+            "the intervals do not overlap: the lead is clear"
+        other = f"{second['name']} ({100 * second['success_rate']:.1f} %, {_fmt(second['ci95'], 'ci')} %)"
+        lead = f"{gap:.1f} points ahead of {other}" if gap > 0 else f"level with {other}, and the faster"
+        out.append(("How sure", f"{lead}; {verdict}."))
+    else:
+        out.append(("How sure", f"the only policy here; its interval is {100 * (hi - lo):.1f} points wide."))
+    ms = _chunk_ms(best)
+    if ms is None:
+        out.append(("How fast", "no inference time recorded."))
+    else:
+        p95 = (best.get("latency_ms") or {}).get("p95")
+        b1 = (best.get("latency_batch1_ms") or {}).get("median")
+        text = f"{ms:.1f} ms per chunk (mean" + (f", p95 {p95:.1f} ms" if p95 is not None else "") + ")"
+        if b1 is not None:
+            text += f", {b1:.1f} ms at batch 1"
+        timed = [p for p in policies if _chunk_ms(p) is not None]
+        fastest = min(timed, key=_chunk_ms)
+        if fastest is not best and _chunk_ms(fastest) < ms:
+            text += (f"; the fastest is {fastest['name']}, {_chunk_ms(fastest):.1f} ms at "
+                     f"{100 * fastest['success_rate']:.1f} % success")
+        out.append(("How fast", text + "."))
+    return out
+
+
+def collect_videos(policies: list[dict], out: Path, inline: bool) -> list[tuple[str, list[dict]]]:
+    """Per policy with episode videos (``<eval>/<policy>/videos``): each video's ``src``,
+    ``poster`` and caption; copied into ``out/videos/<policy>/`` and linked relatively, or
+    with ``inline`` as base64 data URIs."""
+    from dpkit.eval.episodes import read_episodes
+    from dpkit.eval.video import videos_in
+    found = []
+    for p in policies:
+        pdir = Path(p["_dir"]) / p["name"].split(" (")[0]
+        files = videos_in(pdir / "videos")
+        if not files:
+            continue
+        outcome = {r["episode"]: r.get("success") for r in read_episodes(pdir / "episodes.jsonl")}
+        slug = re.sub(r"[^A-Za-z0-9_.@+-]", "_", p["name"])
+        items = []
+        for f in files:
+            poster = f.with_suffix(".png")
+            if inline:
+                src = "data:video/mp4;base64," + base64.b64encode(f.read_bytes()).decode()
+                post = ("data:image/png;base64," + base64.b64encode(poster.read_bytes()).decode()
+                        if poster.is_file() else "")
+            else:
+                dest = out / "videos" / slug
+                dest.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, dest / f.name)
+                src = f"videos/{slug}/{f.name}"
+                post = ""
+                if poster.is_file():
+                    shutil.copy2(poster, dest / poster.name)
+                    post = f"videos/{slug}/{poster.name}"
+            episode = int(f.stem.split("-")[-1])
+            ok = outcome.get(episode)
+            caption = f"episode {episode}" + ("" if ok is None else (": success" if ok else ": failure"))
+            items.append({"src": src, "poster": post, "caption": caption})
+        found.append((p["name"], items))
+    return found
+
+
 SEED_NOTE = ("Policies whose names differ only in a seed-<s> token are one policy trained with "
              "several seeds. The t interval of the mean says what another training seed would give; "
              "the pooled Wilson interval counts all episodes together and ignores the spread between seeds.")
@@ -282,9 +377,11 @@ def write_report(cfg: ReportConfig) -> dict:
     rows = table(policies)
     figs = _figures(policies, out, groups)
     names = [p["name"] for p in policies]
+    top = summary(policies)
+    videos = collect_videos(policies, out, cfg.self_contained)
     # Markdown
-    md = [f"# {cfg.title}", "", "| Metric | " + " | ".join(names) + " |",
-          "|---|" + "---|" * len(names)]
+    md = [f"# {cfg.title}", ""] + [f"- **{q}**: {a}" for q, a in top] + [""]
+    md += ["| Metric | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
     for row in rows:
         md.append("| " + " | ".join(f"**{t}**" if best else t for t, best in row) + " |")
     md += ["", "Best value per row in bold (where a direction is meaningful).", ""]
@@ -293,6 +390,13 @@ def write_report(cfg: ReportConfig) -> dict:
                "|---|" + "---|" * (len(seeds[0]) - 1)]
         md += ["| " + " | ".join(r) + " |" for r in seeds[1:]]
         md += ["", SEED_NOTE, ""]
+    if videos:
+        md += ["## Episode videos", ""]
+        for name, items in videos:
+            links = ", ".join(f"[{v['caption']}]({v['src']})" if not v["src"].startswith("data:") else v["caption"]
+                              for v in items)
+            md += [f"- {name}: {links}"]
+        md += [""]
     for caption, f in figs:
         md += [f"![{caption}]({os.path.relpath(f.resolve(), out.resolve())})", ""]   # movable with its runs
     (out / "report.md").write_text("\n".join(md))
@@ -310,6 +414,18 @@ def write_report(cfg: ReportConfig) -> dict:
                          + "".join(f"<td>{html.escape(c)}</td>" for c in r[1:]) + "</tr>" for r in seeds[1:])
         seed_html = (f"<h2>Across training seeds</h2><table id=\"seeds\"><thead><tr>{head_s}</tr></thead>"
                      f"<tbody>{body_s}</tbody></table><p>{html.escape(SEED_NOTE)}</p>")
+    summary_html = ("<div id=\"summary\">" + "".join(f"<p><b>{html.escape(q)}</b>: {html.escape(a)}</p>"
+                                                     for q, a in top) + "</div>") if top else ""
+    video_html = ""
+    if videos:
+        parts = []
+        for name, items in videos:
+            clips = "".join("<figure class='video'><video controls preload='metadata' width='256' height='256'"
+                            + (f" poster='{html.escape(v['poster'])}'" if v["poster"] else "")
+                            + f" src='{html.escape(v['src'])}'></video>"
+                            f"<figcaption>{html.escape(v['caption'])}</figcaption></figure>" for v in items)
+            parts.append(f"<h3>{html.escape(name)}</h3><div class='videos'>{clips}</div>")
+        video_html = "<h2>Episode videos</h2>" + "".join(parts)
     imgs = []
     for caption, f in figs:
         data = base64.b64encode(f.read_bytes()).decode()
@@ -322,12 +438,16 @@ body{{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}}
 table{{border-collapse:collapse;margin:1em 0}} th,td{{border:1px solid #bbb;padding:4px 10px;text-align:right}}
 th[scope=row]{{text-align:left;background:#f4f4f4}} thead th{{background:#e8eef7}}
 figure{{display:inline-block;margin:1em}} img{{max-width:100%}} figcaption{{font-size:0.9em;color:#444}}
+#summary{{border:2px solid #4a78c2;background:#eef3fb;padding:0.4em 1em;margin:1em 0;font-size:1.05em}}
+figure.video{{margin:0.5em}} video{{background:#222}}
 </style></head><body>
 <h1>{html.escape(cfg.title)}</h1>
+{summary_html}
 <table id="results"><thead><tr><th>Metric</th>{head}</tr></thead><tbody>
 {''.join(body)}
 </tbody></table>
 <p>Best value per row in bold. Success rates carry 95 % Wilson intervals.</p>
+{video_html}
 {seed_html}
 {''.join(imgs)}
 </body></html>
@@ -335,4 +455,4 @@ figure{{display:inline-block;margin:1em}} img{{max-width:100%}} figcaption{{font
     (out / "report.html").write_text(page)
     save_config(cfg, out / "report_config.yaml")
     return {"markdown": str(out / "report.md"), "html": str(out / "report.html"), "policies": names,
-            "figures": len(figs), "seed_groups": groups}
+            "figures": len(figs), "seed_groups": groups, "videos": sum(len(items) for _, items in videos)}
