@@ -1,5 +1,6 @@
-"""What ``dpkit eval`` evaluates: its options, the policies (checkpoints, names,
-step counts) and the env each one runs in (docs/evaluation.md)."""
+"""What ``dpkit eval`` evaluates: its options, the policies (checkpoints or policy
+servers, names, step counts) and the env each one runs in (docs/evaluation.md,
+docs/policy-server.md)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from dpkit.envs.generic import GymConfig
 from dpkit.envs.vary import parse as parse_vary
 from dpkit.eval.seeds import expand as seed_runs_of, stem as policy_stem
 from dpkit.policy.checkpoint import read_meta, resolve
+from dpkit.serve.protocol import TIMEOUT_S, endpoint, parse_address
 
 VARIANTS = ("push", "time-critical", "checkpoint")
 
@@ -29,6 +31,8 @@ class EvalConfig:
     """Evaluate policies in closed loop over seeded episodes."""
 
     checkpoints: list[str] = field(default_factory=list)     # CKPT or CKPT@K
+    remote: list[str] = field(default_factory=list)          # HOST:PORT of policy servers (dpkit serve)
+    remote_timeout_s: float = TIMEOUT_S                       # wait for each reply of a policy server
     out: str = ""
     episodes: int = 100
     steps: list[int] = field(default_factory=list)     # denoising steps; several: one entry each
@@ -50,15 +54,31 @@ class EvalConfig:
     progress: bool = True
     threads: int = 1                # torch threads per worker (results depend on it, not on workers)
     action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
+    # how a chunk meets the clock: sync (hold while thinking) | async (keep moving, skip stale
+    # actions) | rtc (async, the next chunk inpainted on the committed actions): docs/realtime.md
+    execution: str = "sync"
     plots: bool = True
+    # Videos (dpkit.eval.video): the first N episodes of each policy, or with videos_of
+    # "failures" its first N failures, to OUT/<policy>/videos/episode-XXXX.mp4 (+ .png poster).
+    videos: int = 0
+    videos_of: str = "first"        # first | failures
+    video_size: int = 256           # pixels (square, even)
+    video_every: int = 1            # a frame every N control steps (and the last); 2 halves the render time
     # Fault injection for tests: the worker running this episode exits once (its marker
     # file OUT/crash-injected says it did), so the crash handling can be checked;
     # -1: off. Only with --workers >= 1 (a crash in this process would end the eval).
     crash_episode: int = -1
 
     def validate(self) -> None:
-        if not self.checkpoints:
-            raise DpkitError("eval needs at least one checkpoint")
+        if not self.checkpoints and not self.remote:
+            raise DpkitError("eval needs at least one checkpoint or --remote HOST:PORT")
+        for address in self.remote:
+            parse_address(address)      # a malformed address fails here, in one line
+        if self.remote and self.sampler:
+            raise DpkitError("--sampler applies to checkpoints, not to --remote policies "
+                             "(start dpkit serve with --sampler)")
+        if self.remote_timeout_s <= 0:
+            raise DpkitError("remote_timeout_s must be positive")
         if not self.out:
             raise DpkitError("eval needs --out DIR")
         if self.episodes < 1 or self.group < 1 or self.workers < 0:
@@ -72,6 +92,11 @@ class EvalConfig:
             load_profile(self.latency_profile or "rtx3080-seed")      # a bad name or file fails here, in one line
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
+        from dpkit.policy.base import EXECUTIONS
+        if self.execution not in EXECUTIONS:
+            raise DpkitError(f"unknown execution '{self.execution}' (known: {', '.join(EXECUTIONS)})")
+        from dpkit.eval.video import check_options
+        check_options(self.videos, self.videos_of, self.video_size, self.video_every)
         if self.crash_episode < -1:
             raise DpkitError(f"crash_episode must be an episode index or -1 (off), got {self.crash_episode}")
         if self.sampler and self.sampler not in known_samplers():
@@ -82,17 +107,22 @@ class EvalConfig:
 
 @dataclass
 class Entry:
-    """One evaluated policy: a checkpoint at a number of steps."""
+    """One evaluated policy: a checkpoint (or a policy server's ``tcp://HOST:PORT``) at a
+    number of steps."""
 
     name: str
     checkpoint: str
     steps: int | None
     meta: dict
+    fingerprint: str = ""       # what resume keys on; empty: the checkpoint's content
+    served: dict = field(default_factory=dict)     # a policy server's description (its hello), else empty
 
 
 def env_config_for(cfg: EvalConfig, meta: dict) -> PushCubeConfig | GymConfig:
     from dpkit.eval.gym_rollout import gym_config_for, wants_gym
     if wants_gym(cfg.gym, meta):
+        if cfg.execution != "sync":
+            raise DpkitError(f"--execution {cfg.execution} runs in the push-cube env only (gymnasium envs: sync)")
         return gym_config_for(cfg.gym, meta)
     base = dict(meta.get("env_config") or {})
     if cfg.variant == "push":
@@ -120,16 +150,10 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
     entries, seen = [], set()
     steps_list = cfg.steps or [None]
     k = 0
-    for ckpt in seed_runs_of(cfg.checkpoints):      # a multi-seed training dir: each seed
-        own_steps = None
-        head, at, tail = ckpt.rpartition("@")       # CKPT@K: this checkpoint at K steps
-        if at and tail.isdigit() and not Path(ckpt).exists():
-            ckpt, own_steps = head, [int(tail)]
-        meta = read_meta(ckpt)
-        p = resolve(ckpt)
-        load_policy(p, sampler=cfg.sampler)     # fail here, in one line, not later inside a worker
-        stem = policy_stem(p)
-        for steps in own_steps or steps_list:
+
+    def add(stem: str, steps_of, make) -> None:
+        nonlocal k
+        for steps in steps_of:
             if k < len(cfg.names):
                 name = cfg.names[k]
             else:
@@ -139,6 +163,47 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
             while name in seen:
                 name, j = f"{base}-{j}", j + 1
             seen.add(name)
-            entries.append(Entry(name, str(p), steps, meta))
+            entries.append(make(name, steps))
             k += 1
+
+    for ckpt in seed_runs_of(cfg.checkpoints):      # a multi-seed training dir: each seed
+        own_steps = None
+        head, at, tail = ckpt.rpartition("@")       # CKPT@K: this checkpoint at K steps
+        if at and tail.isdigit() and not Path(ckpt).exists():
+            ckpt, own_steps = head, [int(tail)]
+        meta = read_meta(ckpt)
+        p = resolve(ckpt)
+        load_policy(p, sampler=cfg.sampler)     # fail here, in one line, not later inside a worker
+        add(policy_stem(p), own_steps or steps_list, lambda name, steps: Entry(name, str(p), steps, meta))
+    for address in cfg.remote:
+        served = remote_description(address, cfg.remote_timeout_s)
+        host, port = parse_address(address)
+        add(f"remote-{host}-{port}", steps_list,
+            lambda name, steps: Entry(name, endpoint(address), steps, served["meta"],
+                                      remote_fingerprint(served), served))
     return entries
+
+
+def remote_description(address: str, timeout_s: float = TIMEOUT_S) -> dict:
+    """A policy server's description of its policy (the ``policy`` of its hello reply):
+    the checkpoint's JSON as ``meta``, its fingerprint, the interface."""
+    from dpkit.serve.remote import Client
+    client = Client(address, timeout_s)
+    try:
+        hello = client.hello()
+    finally:
+        client.close()
+    served = dict(hello["policy"])
+    if not isinstance(served.get("meta"), dict):
+        raise DpkitError(f"policy server at {client.address} does not send its checkpoint's JSON (meta)")
+    served.update(address=client.address, protocol=hello.get("protocol"), dpkit=hello.get("dpkit"))
+    return served
+
+
+def remote_fingerprint(served: dict) -> str:
+    """What resume keys on for a served policy: the checkpoint fingerprint the server
+    reports; a server that reports none gives a new one each time (its earlier
+    episodes are run again, never trusted)."""
+    import uuid
+    fp = served.get("checkpoint_fingerprint")
+    return str(fp) if fp else f"unknown-{uuid.uuid4().hex[:8]}"

@@ -15,7 +15,6 @@ as failures) and the evaluation goes on.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from dpkit.eval.config import EvalConfig, env_config_for, make_entries
 from dpkit.eval.episodes import read_episodes
 from dpkit.eval.summary import json_text, summarize, write_summary
 from dpkit.eval.workers import run_groups
+from dpkit.factory import checkpoint_fingerprint   # here since the policy server reports it too
 from dpkit.outputs import output_kind, write_marker
 from dpkit.seeding import episode_seed
 
@@ -33,7 +33,7 @@ __all__ = ["EvalConfig", "evaluate"]
 
 # What decides the episodes (and how they are run): a resumed evaluation must match on all.
 _SAME_EPISODES = {"episodes": None, "seed": None, "group": None, "vary": [], "variant": "checkpoint",
-                  "env_overrides": {}, "sampler": ""}
+                  "env_overrides": {}, "sampler": "", "execution": "sync"}
 
 
 def _check_resumable(saved: Path, cfg: EvalConfig) -> None:
@@ -54,23 +54,6 @@ def _prior_summaries(path: Path) -> dict[str, dict]:
         return {p["name"]: p for p in json.loads(path.read_text()).get("policies", [])}
     except ValueError:
         return {}
-
-
-def checkpoint_fingerprint(path: str | Path, meta: dict | None = None) -> str:
-    """Identifies a checkpoint by its content (every file of its folder, names and bytes;
-    an adaptive policy's base too), not by its folder name."""
-    h = hashlib.sha256()
-    folder = Path(path)
-    for f in sorted(x for x in folder.rglob("*") if x.is_file()):
-        h.update(f.relative_to(folder).as_posix().encode() + b"\0")
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-    for ref in ("base", "prober"):
-        other = (meta or {}).get(ref)
-        if other and Path(other).is_dir() and Path(other).resolve() != folder.resolve():
-            h.update(f"{ref}:{checkpoint_fingerprint(other)}".encode())
-    return h.hexdigest()[:16]
 
 
 def evaluate(cfg: EvalConfig) -> dict:
@@ -104,7 +87,7 @@ def evaluate(cfg: EvalConfig) -> dict:
         pdir = out / entry.name
         pdir.mkdir(exist_ok=True)
         ep_path = pdir / "episodes.jsonl"
-        fp = checkpoint_fingerprint(entry.checkpoint, entry.meta)
+        fp = entry.fingerprint or checkpoint_fingerprint(entry.checkpoint, entry.meta)   # a served one: the server's
         records = {r["episode"]: r for r in read_episodes(ep_path) if r["episode"] < cfg.episodes}
         # Resume keys on the checkpoint's content: episodes of another checkpoint of the same
         # name are run again (records written before fingerprints were kept are trusted).
@@ -138,6 +121,9 @@ def evaluate(cfg: EvalConfig) -> dict:
             log.close()
             bar.close()
         elapsed = time.perf_counter() - t0
+        if cfg.videos and cfg.videos_of == "failures":      # workers may each have filmed one too many
+            from dpkit.eval.video import prune
+            prune(pdir / "videos", cfg.videos)
         if not todo and entry.name in prior:
             bench = prior[entry.name].get("latency_batch1_ms") or {}
             elapsed = prior[entry.name].get("eval_seconds", elapsed)

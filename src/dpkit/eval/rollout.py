@@ -36,15 +36,19 @@ def _latency(cfg: PushCubeConfig, measured_s: float, call: dict, profile: dict |
 
 
 def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | None = None,
-              keep_trajectory: bool = True):
+              keep_trajectory: bool = True, execution: str = "sync", video=None):
     """Run ``episodes`` [(index, seed), ...] in ``envs`` (one each); yield one result dict
-    per episode as it ends."""
+    per episode as it ends. ``video``: a frame hook (:class:`dpkit.eval.video.EpisodeVideos`)
+    told of every step of the episodes it ``wants``; the others never see it."""
     n = len(episodes)
     assert len(envs) >= n
     cfg: PushCubeConfig = envs[0].cfg
     profile = load_profile(cfg.latency_profile) if cfg.latency == "profile" else None
+    policy.execution, policy.control_dt = execution, 1.0 / cfg.control_hz
+    charge_of = None if cfg.latency == "none" else (lambda call: _latency(cfg, call["latency_s"], call, profile))
     policy.reset(n_envs=n, seeds=[s for _, s in episodes])
     obs, tracks, t0 = [None] * n, [None] * n, [0.0] * n
+    filmed: set[int] = set()
     for slot, (idx, seed) in enumerate(episodes):
         o, _ = envs[slot].reset(seed=seed)
         policy.reset_env(slot, seed)
@@ -52,10 +56,13 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
         t0[slot] = time.perf_counter()
         tracks[slot] = {"cube": [o["cube_pose"][:2].tolist()], "ee": [o["ee_pos"].tolist()],
                         "calls": [], "start": o["cube_pose"][:2].tolist()}
+        if video is not None and video.wants(idx):
+            filmed.add(slot)
+            video.frame(slot, envs[slot])
     active = list(range(n))
     while active:
         batch = _stack([obs[i] for i in active])
-        actions = policy.act(batch, active=active, steps=steps)
+        actions = policy.act(batch, active=active, steps=steps, latency=charge_of)
         charged: dict[int, float] = {}
         for call in policy.last_calls:
             for i, row in zip(call["envs"], call["rows"]):
@@ -69,8 +76,9 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                 speed = tracks[i]["calls"][-1].get("speed")
                 if speed is not None:
                     env.speed_scale = float(speed)
-                if cfg.latency != "none":
-                    done_early = env.advance(_latency(cfg, charged[i], tracks[i]["calls"][-1], profile))
+            if policy.waits.get(i, 0.0) > 0:       # the robot holds while the call that serves it runs
+                tracks[i]["held_s"] = tracks[i].get("held_s", 0.0) + policy.waits[i]
+                done_early = env.advance(policy.waits[i])
             if done_early:
                 info = env._info()
                 terminated = info["is_success"]
@@ -78,6 +86,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                 env.render_frames = policy.frames_needed(i)
                 o, _, terminated, truncated, info = env.step(actions[row])
                 obs[i] = o
+                if i in filmed:
+                    video.frame(i, env, info, tracks[i]["calls"])
                 if keep_trajectory:
                     tracks[i]["cube"].append(o["cube_pose"][:2].tolist())
                     tracks[i]["ee"].append(o["ee_pos"].tolist())
@@ -96,7 +106,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                       "calls": len(tr["calls"]), "latencies_ms": lat,
                       "nfe": int(sum(c.get("nfe", 0) for c in tr["calls"])),
                       "batch": [c.get("batch", 1) for c in tr["calls"]],
-                      "crashed": False, "start": tr["start"], "end": cube[-1].tolist()}
+                      "crashed": False, "start": tr["start"], "end": cube[-1].tolist(),
+                      "held_s": float(tr.get("held_s", 0.0))}
             extra = [{k: c[k] for k in ("steps", "criticality", "speed") if k in c} for c in tr["calls"]]
             if any(extra):
                 result["call_log"] = extra
@@ -104,5 +115,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                 result["variation"] = env.variation
             if keep_trajectory:
                 result["trajectory"] = np.round(cube, 4).tolist()
+            if i in filmed:
+                video.finish(i, result)
             yield result
         active = [i for i in active if i not in finished]

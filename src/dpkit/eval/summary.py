@@ -62,17 +62,22 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
         "nfe_per_call": (sum(r["nfe"] for r in ran) / max(1, sum(r["calls"] for r in ran))),
         "steps_per_second": total_steps / elapsed if elapsed > 0 else float("nan"),
         "eval_seconds": elapsed,
-        "parameters": meta.get("parameters"), "checkpoint_mb": size_mb(entry.checkpoint),
+        "parameters": meta.get("parameters"),
+        "checkpoint_mb": entry.served.get("checkpoint_mb") if entry.served else size_mb(entry.checkpoint),
         "train_loss": meta.get("train_loss"), "val_loss": meta.get("val_loss"),
         "train_seconds": meta.get("train_seconds"),
         "distillation": meta.get("distillation"),
         "env": {"time_limit_s": env_cfg.time_limit_s, "latency": env_cfg.latency,
                 "fixed_latency_s": env_cfg.fixed_latency_s,
                 "latency_profile": getattr(env_cfg, "latency_profile", None), "max_steps": env_cfg.max_steps},
+        "execution": cfg.execution,
+        "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
         "workers": cfg.workers, "group": cfg.group,
         "vary": list(cfg.vary),
         "train_vary": list((meta.get("env_config") or {}).get("vary") or []),
         "versions": versions(),
+        **({"served": {k: entry.served.get(k) for k in ("address", "checkpoint", "dpkit", "protocol")}}
+           if entry.served else {}),      # evaluated through a policy server (docs/policy-server.md)
     }
 
 

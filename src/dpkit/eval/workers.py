@@ -16,27 +16,33 @@ from pathlib import Path
 from dpkit.config import DpkitError, to_dict
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, Entry
+from dpkit.eval.video import make_hook, video_spec
 from dpkit.stats import latency_summary
 
 
 CRASH_MARKER = "crash-injected"     # in OUT: EvalConfig.crash_episode's worker has exited once
 
 
-def _load(ckpt, action_steps, sampler):
-    from dpkit.factory import load_policy
-    policy = load_policy(ckpt, sampler=sampler)
+def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0):
+    """The policy of an entry: a checkpoint, or a policy server's ``tcp://HOST:PORT``."""
+    if str(ckpt).startswith("tcp://"):
+        from dpkit.serve.remote import RemotePolicy
+        policy = RemotePolicy(ckpt, timeout_s=remote_timeout_s)
+    else:
+        from dpkit.factory import load_policy
+        policy = load_policy(ckpt, sampler=sampler)
     if action_steps:
         policy.n_action_steps = int(action_steps)
     return policy
 
 
-def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, action_steps, sampler, tasks,
-                 results, bench):
+def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, action_steps, sampler,
+                 remote_timeout_s, tasks, results, bench):
     try:
         import torch
         torch.set_num_threads(max(1, threads))
         from dpkit.eval.gym_rollout import make_envs
-        policy = _load(ckpt, action_steps, sampler)
+        policy = _load(ckpt, action_steps, sampler, remote_timeout_s)
         envs, run_group = make_envs(env_dict, group_size)
         if bench:
             results.put(("bench", wid, None, _batch1_latency(policy, envs[0], steps)))
@@ -49,8 +55,11 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
         task = tasks.get()
         if task is None:
             return
-        gid, episodes, keep = task
-        for res in run_group(policy, envs, episodes, steps=steps, keep_trajectory=keep):
+        gid, episodes, keep, spec, execution = task
+        film = {"video": make_hook(spec)} if spec else {}      # dpkit.eval.video: --videos
+        if execution != "sync":
+            film["execution"] = execution
+        for res in run_group(policy, envs, episodes, steps=steps, keep_trajectory=keep, **film):
             if crash_on >= 0 and res["episode"] == crash_on and not Path(marker).exists():
                 Path(marker).write_text("crashed")
                 os._exit(3)
@@ -106,14 +115,20 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     import torch
     torch.set_num_threads(max(1, cfg.threads))
     from dpkit.eval.gym_rollout import make_envs
-    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler)
+    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s)
     envs, run_group = make_envs(to_dict(env_cfg), cfg.group)
     bench = _batch1_latency(policy, envs[0], entry.steps)
+    spec = video_spec(cfg, entry, env_cfg)
     for gid, episodes in groups:
-        for res in run_group(policy, envs, episodes, steps=entry.steps, keep_trajectory=cfg.trajectories):
+        film = {"video": make_hook(spec)} if spec else {}
+        if cfg.execution != "sync":
+            film["execution"] = cfg.execution
+        for res in run_group(policy, envs, episodes, steps=entry.steps, keep_trajectory=cfg.trajectories, **film):
             on_result(res)
     for e in envs:
         e.close()
+    if hasattr(policy, "close"):        # a RemotePolicy's socket
+        policy.close()
     return bench
 
 
@@ -128,8 +143,9 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
     ctx = _context()
     results = ctx.Queue()
     crash_hook = (int(cfg.crash_episode), str(Path(cfg.out) / CRASH_MARKER))    # fault injection (tests)
+    spec = video_spec(cfg, entry, env_cfg)
     args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, max(1, cfg.threads), crash_hook,
-            cfg.action_steps, cfg.sampler)
+            cfg.action_steps, cfg.sampler, cfg.remote_timeout_s)
     workers = {w: _Worker(ctx, w, args, results) for w in range(workers_n)}
     pending = list(groups)
     episodes_of = dict(groups)
@@ -142,7 +158,7 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
         if pending:
             gid, eps = pending.pop(0)
             w.group = gid
-            w.tasks.put((gid, eps, cfg.trajectories))
+            w.tasks.put((gid, eps, cfg.trajectories, spec, cfg.execution))
         else:
             w.group = None
             w.tasks.put(None)

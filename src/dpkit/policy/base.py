@@ -6,15 +6,36 @@ closed loop of Chi et al.: keep the last ``n_obs_steps`` observations per env, a
 when an env's action queue is empty predict a chunk and queue ``n_action_steps`` of
 it, starting at the current step (index n_obs_steps - 1). Envs whose queues run
 dry at the same step are predicted in one batched call.
+
+How a chunk meets the clock (``execution``, docs/realtime.md):
+
+``sync``
+    the robot holds while the policy thinks: the first action of a new chunk waits
+    for the call's latency (the seed's set-up).
+``async``
+    the next chunk is requested while the current one still runs: when an env has
+    no more queued actions than the last call's delay in control steps. The robot
+    goes on with its queued actions while the call takes its latency; the new chunk's
+    actions for the steps that passed meanwhile are stale and skipped. Where the queue
+    runs dry before the call is done, the robot holds for the rest of it.
+``rtc``
+    real-time chunking: as ``async``, and the new chunk is generated with the actions
+    that will still be executed during the call held fixed and the rest of the old
+    plan as a soft target (training-free inpainting, :mod:`dpkit.policy.guidance`).
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
+from typing import Callable
 
 import numpy as np
 import torch
+
+
+EXECUTIONS = ("sync", "async", "rtc")
 
 
 class Policy:
@@ -25,6 +46,9 @@ class Policy:
     default_steps: int = 10
     obs_keys: tuple[str, ...] = ()
     image_keys: tuple[str, ...] = ()
+    execution: str = "sync"          # sync | async | rtc (see the module docstring)
+    control_dt: float = 0.05         # seconds per env step (the rollout sets it from the env)
+    supports_guidance: bool = False  # predict_chunk takes guide= (rtc); others run rtc as async
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -36,18 +60,29 @@ class Policy:
         self._hist = [deque(maxlen=self.n_obs_steps) for _ in range(n_envs)]
         self._queue: list[deque] = [deque() for _ in range(n_envs)]
         self._gens = [torch.Generator().manual_seed(int(s)) for s in (seeds or range(n_envs))]
+        self._waits: list[deque] = [deque() for _ in range(n_envs)]   # seconds to hold before each queued action
+        self._plan: list[list] = [[] for _ in range(n_envs)]         # the last chunk's actions beyond the queue
+        self._delay = [0] * n_envs                                   # the last call's delay in control steps
         self.last_calls: list[dict] = []
+        self.waits: dict[int, float] = {}
 
     def reset_env(self, i: int, seed: int) -> None:
         """Start a new episode in slot ``i`` (noise seeded by the episode's seed)."""
         self._hist[i].clear()
         self._queue[i].clear()
+        self._waits[i].clear()
+        self._plan[i] = []
+        self._delay[i] = 0
         self._gens[i] = torch.Generator().manual_seed(int(seed) % (2 ** 63))
 
     def frames_needed(self, i: int) -> bool:
         """Whether the observation after the next env step will be used by a prediction,
         i.e. whether the env must render images for it."""
-        return len(self._queue[i]) <= self.n_obs_steps - 1
+        return len(self._queue[i]) <= self._trigger(i) + self.n_obs_steps - 1
+
+    def _trigger(self, i: int) -> int:
+        """Queued actions at or below which env ``i`` asks for its next chunk."""
+        return 0 if self.execution == "sync" else self._delay[i]
 
     def _history(self, i: int) -> dict[str, np.ndarray]:
         frames = list(self._hist[i])
@@ -63,9 +98,13 @@ class Policy:
         return out
 
     def act(self, obs: dict[str, np.ndarray], active: list[int] | None = None,
-            steps: int | None = None) -> np.ndarray:
+            steps: int | None = None, latency: Callable[[dict], float] | None = None) -> np.ndarray:
         """One action per env. ``obs`` holds (B, ...) arrays for the envs in ``active``
-        (default: all slots, in order)."""
+        (default: all slots, in order). ``latency(call)`` gives the simulated seconds a
+        call costs (``call``: ``latency_s`` measured, ``batch``, ``nfe``, ``steps``;
+        None: calls cost nothing). After the call, ``self.waits[i]`` holds the seconds
+        env ``i`` must hold before it executes its action (sync: a new chunk's first
+        action waits for the call; async: only where the queue ran dry)."""
         active = list(range(len(self._hist))) if active is None else list(active)
         for row, i in enumerate(active):
             frame = {k: np.asarray(v[row]) for k, v in obs.items() if v is not None}
@@ -74,22 +113,78 @@ class Policy:
                     self._hist[i].append(frame)
             else:
                 self._hist[i].append(frame)
-        need = [i for i in active if not self._queue[i]]
+        need = [i for i in active if len(self._queue[i]) <= self._trigger(i)]
         self.last_calls = []
         if need:
             batch = {}
             hists = [self._history(i) for i in need]
             for key in self.obs_keys:
                 batch[key] = np.stack([h[key] for h in hists])
+            kwargs = {}
+            guided = self.execution == "rtc" and self.supports_guidance
+            if guided:
+                kwargs["guide"] = self._guide(need)
             t0 = time.perf_counter()
-            chunk = self.predict_chunk(batch, steps=steps, generators=[self._gens[i] for i in need])
-            latency = time.perf_counter() - t0
-            start = self.n_obs_steps - 1
-            for row, i in enumerate(need):
-                self._queue[i].extend(chunk[row, start:start + self.n_action_steps])
+            chunk = self.predict_chunk(batch, steps=steps, generators=[self._gens[i] for i in need], **kwargs)
+            measured = time.perf_counter() - t0
             # Per-env facts of the call: scalars apply to every env, sequences hold one value per row.
             info = getattr(self, "last_info", {})
             rows = [{k: (v[r] if isinstance(v, (list, tuple, np.ndarray)) else v) for k, v in info.items()}
                     for r in range(len(need))]
-            self.last_calls.append({"envs": need, "latency_s": latency, "batch": len(need), "rows": rows})
-        return np.stack([self._queue[i].popleft() for i in active])
+            for row, i in enumerate(need):
+                sim = float(latency({"latency_s": measured, "batch": len(need), **rows[row]})) if latency else 0.0
+                rows[row]["sim_latency_s"] = sim
+                rows[row]["wait_s"] = self._refill(i, chunk[row], sim)
+            self.last_calls.append({"envs": need, "latency_s": measured, "batch": len(need), "rows": rows,
+                                    "guided": guided})
+        self.waits = {}
+        out = []
+        for i in active:
+            wait = self._waits[i].popleft()
+            if wait > 0:
+                self.waits[i] = wait
+            out.append(self._queue[i].popleft())
+        return np.stack(out)
+
+    def _refill(self, i: int, chunk: np.ndarray, seconds: float) -> float:
+        """Queue env ``i``'s actions from a new ``chunk`` that took ``seconds``; returns
+        the seconds the env holds before the chunk's first queued action."""
+        start = self.n_obs_steps - 1
+        if self.execution == "sync":
+            acts = list(chunk[start:start + self.n_action_steps])
+            self._queue[i].extend(acts)
+            self._waits[i].extend([seconds] + [0.0] * (len(acts) - 1))
+            self._plan[i] = list(chunk[start + self.n_action_steps:])
+            return seconds
+        old, old_waits = list(self._queue[i]), list(self._waits[i])
+        delay = math.ceil(seconds / self.control_dt - 1e-9) if seconds > 0 else 0
+        keep = min(delay, len(old))                   # executed while the call runs
+        wait = max(0.0, seconds - len(old) * self.control_dt) if delay > len(old) else 0.0
+        first = min(start + keep, len(chunk) - 1)     # the new chunk's first fresh action
+        last = min(len(chunk), max(start + self.n_action_steps, first + delay + 1))
+        acts = list(chunk[first:last])
+        self._queue[i] = deque(old[:keep] + acts)
+        self._waits[i] = deque(old_waits[:keep] + [wait] + [0.0] * (len(acts) - 1))
+        self._plan[i] = list(chunk[last:])
+        self._delay[i] = min(delay, self.horizon - start - 1)
+        return wait
+
+    def _guide(self, need: list[int]) -> dict:
+        """RTC targets of a call: for each env, the actions it will still execute while
+        the call runs (weight 1) and the rest of its old plan (weights falling to 0),
+        at their places in the new chunk."""
+        start = self.n_obs_steps - 1
+        targets = np.full((len(need), self.horizon, self.action_dim), np.nan, dtype=np.float32)
+        weights = np.zeros((len(need), self.horizon), dtype=np.float32)
+        for row, i in enumerate(need):
+            old = list(self._queue[i]) + list(self._plan[i])
+            fixed = min(self._delay[i], len(self._queue[i]))
+            n = min(len(old), self.horizon - start)
+            for j in range(n):
+                targets[row, start + j] = old[j]
+                if j < fixed:
+                    weights[row, start + j] = 1.0
+                else:                   # Black et al. (2025): exponential decay over the overlap
+                    c = (n - j) / max(1, n - fixed + 1)
+                    weights[row, start + j] = c * (math.exp(c) - 1) / (math.e - 1)
+        return {"targets": targets, "weights": weights}

@@ -11,6 +11,7 @@ from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, reso
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
 from dpkit.policy.features import lowdim_feature
+from dpkit.policy.guidance import Guide
 from dpkit.policy.normalizer import Normalizer
 from dpkit.policy.samplers import get_sampler
 
@@ -68,20 +69,30 @@ class DiffusionPolicy(Policy):
         self.cfg.diffusion.sampler = name
         return self
 
-    @torch.no_grad()
-    def sample(self, cond: torch.Tensor, steps: int | None = None, generators=None,
-               sampler: str | None = None) -> torch.Tensor:
-        """Normalised action chunks from encoded observations (the policy's sampler and
-        steps unless given)."""
-        steps = int(steps or self.default_steps)
-        return get_sampler(sampler or self.sampler).sample(self.model, cond, steps, generators)
+    supports_guidance = True
 
     @torch.no_grad()
-    def predict_chunk(self, obs_batch, steps=None, generators=None, sampler: str | None = None) -> np.ndarray:
+    def sample(self, cond: torch.Tensor, steps: int | None = None, generators=None,
+               sampler: str | None = None, guide: Guide | None = None) -> torch.Tensor:
+        """Normalised action chunks from encoded observations (the policy's sampler and
+        steps unless given; ``guide``: real-time chunking targets, normalised)."""
+        steps = int(steps or self.default_steps)
+        return get_sampler(sampler or self.sampler).sample(self.model, cond, steps, generators, guide=guide)
+
+    @torch.no_grad()
+    def predict_chunk(self, obs_batch, steps=None, generators=None, sampler: str | None = None,
+                      guide: dict | None = None) -> np.ndarray:
+        """``guide``: ``{"targets": (B, T, A) actions (NaN where free), "weights": (B, T)}``,
+        the chunk steered toward them (real-time chunking, :mod:`dpkit.policy.guidance`)."""
         steps = int(steps or self.default_steps)
         images, lowdim = self.prepare(obs_batch)
         cond = self.model.encode(images, lowdim)
-        x = self.sample(cond, steps, generators, sampler)
+        g = None
+        if guide is not None:
+            targets = torch.as_tensor(np.asarray(guide["targets"], dtype=np.float32))
+            g = Guide(self.normalizer.normalize(self.cfg.action_key, torch.nan_to_num(targets)),
+                      torch.as_tensor(np.asarray(guide["weights"], dtype=np.float32)))
+        x = self.sample(cond, steps, generators, sampler, guide=g)
         actions = self.normalizer.unnormalize(self.cfg.action_key, x)
         self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler)}
         return actions.numpy()

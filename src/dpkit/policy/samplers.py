@@ -35,6 +35,7 @@ from typing import Callable
 import torch
 
 from dpkit.config import DpkitError
+from dpkit.policy import guidance
 
 _REGISTRY: dict[str, "Sampler"] = {}
 
@@ -45,7 +46,8 @@ class Sampler:
     name: str = ""
 
     def sample(self, model, cond: torch.Tensor, steps: int,
-               generators: list[torch.Generator] | None = None) -> torch.Tensor:
+               generators: list[torch.Generator] | None = None, guide=None) -> torch.Tensor:
+        """``guide``: a :class:`dpkit.policy.guidance.Guide` (real-time chunking) or None."""
         raise NotImplementedError
 
     def nfe(self, steps: int) -> int:
@@ -80,15 +82,16 @@ class DiffusersSampler(Sampler):
     def __init__(self, name: str):
         self.name = name
 
-    def sample(self, model, cond, steps, generators=None):
+    def sample(self, model, cond, steps, generators=None, guide=None):
         sched = model.scheduler(self.name)
         sched.set_timesteps(int(steps))
         x = model.initial_noise(cond.shape[0], generators)
         extra = {"generator": generators} if self.name == "ddpm" and generators is not None else {}
         for t in sched.timesteps:
+            x = guidance.apply(guide, model, x, t)
             out = model.unet(x, t.expand(x.shape[0]), cond)
             x = sched.step(out, t, x, **extra).prev_sample
-        return x
+        return guidance.finish(guide, x)
 
 
 # ---------------------------------------------------------------- dpkit's DDIM grid
@@ -97,16 +100,17 @@ class GridSampler(Sampler):
 
     name = "ddim_grid"
 
-    def sample(self, model, cond, steps, generators=None, x: torch.Tensor | None = None,
+    def sample(self, model, cond, steps, generators=None, guide=None, x: torch.Tensor | None = None,
                unet: Callable | None = None):
         unet = unet or model.unet
         grid = model.grid(int(steps))
         x = model.initial_noise(cond.shape[0], generators) if x is None else x
         for k, t in enumerate(grid):
             t_prev = grid[k + 1] if k + 1 < len(grid) else -1
+            x = guidance.apply(guide, model, x, t)
             out = unet(x, torch.full((x.shape[0],), t, dtype=torch.long), cond)
             x = model.ddim_step(out, t, t_prev, x)
-        return x
+        return guidance.finish(guide, x)
 
 
 # ---------------------------------------------------------------- consistency models
@@ -137,7 +141,7 @@ class ConsistencySampler(Sampler):
 
     name = "consistency"
 
-    def sample(self, model, cond, steps, generators=None):
+    def sample(self, model, cond, steps, generators=None, guide=None):
         sd = float(model.cfg.diffusion.sigma_data)
         x = model.initial_noise(cond.shape[0], generators)
         x0 = None
@@ -147,8 +151,9 @@ class ConsistencySampler(Sampler):
                 a = model.alpha_bar(t)
                 noise = model.initial_noise(cond.shape[0], generators)
                 x = a.sqrt() * x0 + (1 - a).sqrt() * noise
+            x = guidance.apply(guide, model, x, t)
             x0 = consistency_fn(model, x, tt, cond, sd).clamp(-1.0, 1.0)
-        return x0
+        return guidance.finish(guide, x0)
 
 
 for _name in ("ddpm", "ddim", "dpmsolver"):

@@ -1,0 +1,121 @@
+"""Asynchronous execution and real-time chunking (dpkit.policy.base, dpkit.policy.guidance)."""
+
+import numpy as np
+import pytest
+import torch
+
+from dpkit.policy.base import Policy
+
+
+class Counting(Policy):
+    """Chunk c of a call holds actions [call index, position] (B, 16, 2): which action an env
+    executes says which call and which position of its chunk it came from."""
+
+    supports_guidance = True
+
+    def __init__(self):
+        self.obs_keys = ("ee_pos",)
+        self.calls = 0
+        self.guides = []
+        self.reset()
+
+    def predict_chunk(self, obs_batch, steps=None, generators=None, guide=None):
+        self.calls += 1
+        self.guides.append(guide)
+        b = len(obs_batch["ee_pos"])
+        pos = np.arange(self.horizon, dtype=np.float32)
+        chunk = np.stack([np.full(self.horizon, self.calls, np.float32), pos], axis=-1)
+        self.last_info = {"nfe": 10}
+        return np.repeat(chunk[None], b, axis=0)
+
+
+def _run(policy, n_steps, latency_s):
+    policy.reset(1, [0])
+    obs = {"ee_pos": np.zeros((1, 3), np.float32)}
+    acts, waits = [], []
+    for _ in range(n_steps):
+        a = policy.act(obs, latency=lambda call: latency_s)
+        acts.append(tuple(int(v) for v in a[0]))
+        waits.append(policy.waits.get(0, 0.0))
+    return acts, waits
+
+
+def test_sync_holds_for_every_call_and_executes_positions_1_to_8():
+    p = Counting()
+    acts, waits = _run(p, 16, 0.12)
+    assert acts[:8] == [(1, j) for j in range(1, 9)] and acts[8:] == [(2, j) for j in range(1, 9)]
+    assert waits == [0.12] + [0.0] * 7 + [0.12] + [0.0] * 7
+
+
+def test_async_keeps_moving_and_skips_the_stale_actions():
+    p = Counting()
+    p.execution, p.control_dt = "async", 0.05
+    acts, waits = _run(p, 20, 0.12)                 # 0.12 s = 3 control steps (ceil 2.4)
+    assert waits[0] == pytest.approx(0.12) and sum(waits[1:]) == 0.0     # only the first call holds
+    assert acts[:5] == [(1, j) for j in range(1, 6)]
+    # Call 2 starts when 3 actions are left (1,6), (1,7), (1,8); they run during it; its own
+    # actions 1..3 are stale and skipped: execution goes on at its position 4.
+    assert acts[5:8] == [(1, 6), (1, 7), (1, 8)]
+    assert acts[8:13] == [(2, 4), (2, 5), (2, 6), (2, 7), (2, 8)][:5]
+    assert p.calls == 4                  # at steps 0, 5, 10, 15: five fresh actions per call
+
+
+def test_async_holds_only_for_what_the_queue_cannot_cover():
+    p = Counting()
+    p.execution, p.control_dt = "async", 0.05
+    acts, waits = _run(p, 40, 1.0)        # 20 control steps: longer than the 15 actions a chunk has left
+    assert waits[0] == pytest.approx(1.0)
+    held = [w for w in waits[1:] if w > 0]
+    # the queued actions (14 of them, 0.7 s) cover part of each later call; the robot holds the rest
+    assert held and all(w == pytest.approx(0.3) for w in held)
+    assert all(1 <= a[1] <= 15 for a in acts)
+
+
+def test_rtc_hands_the_committed_actions_to_the_sampler():
+    p = Counting()
+    p.execution, p.control_dt = "rtc", 0.05
+    _run(p, 6, 0.12)
+    assert p.guides[0]["weights"].sum() == 0          # nothing committed before the first chunk
+    g = p.guides[1]                                   # asked with (1,6), (1,7), (1,8) queued
+    w, t = g["weights"][0], g["targets"][0]
+    assert list(w[1:4]) == [1.0, 1.0, 1.0]
+    assert t[1:4].tolist() == [[1, 6], [1, 7], [1, 8]]
+    assert t[4].tolist() == [1, 9] and 0 < w[4] < 1 and w[4] >= w[5] >= w[-1]   # the old plan, soft
+    assert np.isnan(t[0]).all() and w[0] == 0
+
+
+def test_guided_sampling_follows_the_targets_and_is_a_no_op_at_zero_weight(tiny_policy, env):
+    from dpkit.factory import load_policy
+    policy = load_policy(tiny_policy)
+    o, _ = env.reset(seed=0)
+    obs = {k: np.stack([o[k]] * policy.n_obs_steps)[None] for k in policy.obs_keys}
+    gens = lambda: [torch.Generator().manual_seed(3)]           # noqa: E731
+    free = policy.predict_chunk(obs, steps=4, generators=gens())
+    targets = np.full((1, 16, policy.action_dim), 0.01, np.float32)
+    zero = policy.predict_chunk(obs, steps=4, generators=gens(),
+                                guide={"targets": targets, "weights": np.zeros((1, 16), np.float32)})
+    np.testing.assert_array_equal(free, zero)
+    for sampler in ("ddim", "ddim_grid", "consistency", "ddpm"):
+        full = policy.predict_chunk(obs, steps=2, generators=gens(), sampler=sampler,
+                                    guide={"targets": targets, "weights": np.ones((1, 16), np.float32)})
+        np.testing.assert_allclose(full, targets, atol=1e-5)
+
+
+@pytest.mark.slow
+def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, capsys):
+    import json
+    from conftest import run_cli
+    held = {}
+    for mode in ("sync", "async", "rtc"):
+        code, _, err = run_cli(["eval", str(tiny_policy), "--env", "time-critical", "--latency", "profile",
+                                "--latency_profile", "rtx3080-seed", "--episodes", "2", "--workers", "0",
+                                "--execution", mode, "--out", str(tmp_path / mode), "--progress", "false",
+                                "--plots", "false"], capsys)
+        assert code == 0, err
+        pol = json.loads((tmp_path / mode / "summary.json").read_text())["policies"][0]
+        assert pol["execution"] == mode
+        held[mode] = pol["held_s"]
+    assert held["async"] < held["sync"] and held["rtc"] < held["sync"]
+    code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "1", "--execution", "later",
+                            "--out", str(tmp_path / "bad")], capsys)
+    assert code == 2 and "unknown execution 'later'" in err
