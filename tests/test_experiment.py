@@ -143,3 +143,8 @@ def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
     assert (out / "student" / "policy" / "policy.json").is_file()
     summary = json.loads((out / "eval-student" / "summary.json").read_text())
     assert summary["policies"][0]["steps"] == 1
+    # Issue 32: the report shows one video of the teacher (K=10) and one of the student.
+    page = (out / "report" / "report.html").read_text()
+    assert page.count("<video") == 2
+    assert "<h3>teacher-k10</h3>" in page and "<h3>student</h3>" in page
+    assert len(list((out / "report" / "videos").rglob("*.mp4"))) == 2

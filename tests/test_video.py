@@ -169,3 +169,21 @@ def test_video_poster_shows_in_headless_chromium(tmp_path):
     pixels = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     magenta = (pixels[..., 0] > 200) & (pixels[..., 1] < 60) & (pixels[..., 2] > 200)
     assert magenta.sum() > 20_000          # the 256 x 256 poster (less its control bar) is on the page
+
+
+def test_frame_strip_tiles_evenly_spaced_frames_first_to_last(tmp_path):
+    """scripts/frame_strip.py, the README's rollout figure."""
+    from PIL import Image
+
+    from conftest import load_repo_script
+    fs = load_repo_script("scripts/frame_strip.py")
+    assert fs.pick(11, 6) == [0, 2, 4, 6, 8, 10] and fs.pick(3, 6) == [0, 1, 2]
+    frames = [np.full((64, 64, 3), 20 * k, np.uint8) for k in range(11)]
+    video = write_mp4(tmp_path / "ep.mp4", frames, fps=10)
+    out = fs.main([str(video), "--out", str(tmp_path / "fig" / "strip.png"), "--frames", "6"])
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (64, 6 * 64 + 5 * 4, 3)                            # 4-pixel gaps
+    tiles = [img[:, i * 68:i * 68 + 64].mean() for i in range(6)]
+    assert np.allclose(tiles, [20 * k for k in (0, 2, 4, 6, 8, 10)], atol=6)
+    half = fs.main([str(video), "--out", str(tmp_path / "half.png"), "--frames", "2", "--height", "32"])
+    assert Image.open(half).size == (2 * 32 + 4, 32)

@@ -2,7 +2,8 @@
 
 record (smooth expert, state observations) -> train (tiny preset) -> distill (to one
 step) -> evaluate (teacher at K = 10, student at its step count, same seeded
-episodes) -> HTML report. Every stage writes its usual outputs under ``--out``.
+episodes; the first ``videos`` episodes of teacher and student filmed) -> HTML report,
+with those videos. Every stage writes its usual outputs under ``--out``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ class QuickstartConfig:
     distill_method: str = "progressive"
     distill_steps_per_stage: int = 250
     episodes: int = 50
+    videos: int = 1                 # episode videos of the teacher (K=10) and the student, in the report
     seed: int = 0
     workers: int = 2
     progress: bool = True
@@ -31,8 +33,8 @@ class QuickstartConfig:
     distill_overrides: dict = field(default_factory=dict)
 
     def validate(self) -> None:
-        if self.demos < 2 or self.train_steps < 1 or self.episodes < 1:
-            raise DpkitError("demos >= 2, train_steps >= 1 and episodes >= 1 are needed")
+        if self.demos < 2 or self.train_steps < 1 or self.episodes < 1 or self.videos < 0:
+            raise DpkitError("demos >= 2, train_steps >= 1, episodes >= 1 and videos >= 0 are needed")
 
 
 def quickstart(cfg: QuickstartConfig) -> dict:
@@ -89,14 +91,14 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     teacher_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [10], "out": str(ev),
                                                    "episodes": cfg.episodes, "seed": cfg.seed + 1000,
                                                    "workers": cfg.workers, "names": ["teacher-k10"],
-                                                   "progress": cfg.progress}))
+                                                   "videos": cfg.videos, "progress": cfg.progress}))
     evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [1], "out": str(out / "eval-teacher-k1"),
                                     "episodes": cfg.episodes, "seed": cfg.seed + 1000, "workers": cfg.workers,
                                     "names": ["teacher-k1"], "progress": cfg.progress}))
     student_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(student)], "out": str(out / "eval-student"),
                                                    "episodes": cfg.episodes, "seed": cfg.seed + 1000,
                                                    "workers": cfg.workers, "names": ["student"],
-                                                   "progress": cfg.progress}))
+                                                   "videos": cfg.videos, "progress": cfg.progress}))
     times["eval_s"] = time.perf_counter() - t
 
     rep = write_report(ReportConfig(results=[str(ev), str(out / "eval-teacher-k1"), str(out / "eval-student")],

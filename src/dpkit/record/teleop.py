@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dpkit.config import DpkitError
-from dpkit.record.session import STRATEGIES, log_session, open_or_create, record_step
+from dpkit.record.session import STRATEGIES, log_session, next_attempt, open_or_create, record_step
 from dpkit.seeding import episode_seed
 
 
@@ -52,10 +52,23 @@ def screen_to_table(px: float, py: float, width: int, height: int, view, proj, z
     return (near + t * direction)[:2]
 
 
-def _key_triggered(client, keys) -> set[str]:
+def _key_triggered(client, keys, down: set[str]) -> set[str]:
+    """The keys pressed since the last poll. pybullet keeps one state per key, so a tap
+    shorter than a poll can come as a bare KEY_WAS_RELEASED (seen under Xvfb, and a slow
+    GUI polls seldom): that is a press too, unless the key was seen down before. ``down``
+    holds the keys seen down; the caller keeps it from poll to poll."""
     from dpkit.envs._bullet import p
     events = client.getKeyboardEvents()
-    return {k for k in keys if events.get(ord(k), 0) & p.KEY_WAS_TRIGGERED}
+    pressed = set()
+    for k in keys:
+        state = events.get(ord(k), 0)
+        if state & p.KEY_WAS_TRIGGERED or (state & p.KEY_WAS_RELEASED and k not in down):
+            pressed.add(k)
+        if state & p.KEY_IS_DOWN:
+            down.add(k)
+        elif state & p.KEY_WAS_RELEASED:
+            down.discard(k)
+    return pressed
 
 
 class SliderSource:
@@ -65,6 +78,7 @@ class SliderSource:
         self.client = client
         self.cfg = cfg
         self._ids = None
+        self._down: set[str] = set()
 
     def on_reset(self, ee_xy) -> None:
         # resetSimulation removes debug items: make the sliders anew, at the EE.
@@ -73,7 +87,7 @@ class SliderSource:
                      c.addUserDebugParameter("EE y", cfg.workspace_y[0], cfg.workspace_y[1], float(ee_xy[1])))
 
     def poll(self) -> TeleopEvent:
-        keys = _key_triggered(self.client, "rq")
+        keys = _key_triggered(self.client, "rq", self._down)
         x = self.client.readUserDebugParameter(self._ids[0])
         y = self.client.readUserDebugParameter(self._ids[1])
         return TeleopEvent(target=np.array([x, y]), reset="r" in keys, quit="q" in keys)
@@ -85,13 +99,14 @@ class MouseSource:
     def __init__(self, client, cfg):
         self.client = client
         self.cfg = cfg
+        self._down: set[str] = set()
 
     def on_reset(self, ee_xy) -> None:
         from dpkit.envs._bullet import p
         self.client.configureDebugVisualizer(p.COV_ENABLE_MOUSE_PICKING, 0)
 
     def poll(self) -> TeleopEvent:
-        keys = _key_triggered(self.client, "rq")
+        keys = _key_triggered(self.client, "rq", self._down)
         target = None
         moves = [e for e in self.client.getMouseEvents() if e[0] == 1]   # MOUSE_MOVE_EVENT
         if moves:
@@ -114,25 +129,105 @@ class ScriptedSource:
         return self.events.pop(0) if self.events else TeleopEvent(quit=True)
 
 
-class TeleopSession:
-    """Turns input events into recorded episodes."""
+# The GUI camera on the workspace, seen from beyond the target (+x) and above, so the arm
+# stands at the far side and hides neither the start region nor the target; screen right is +y.
+# pybullet's default sits 5 m away, where robot and cube are a few pixels.
+WINDOW_CAMERA = {"cameraDistance": 1.0, "cameraYaw": 90.0, "cameraPitch": -50.0,
+                 "cameraTargetPosition": [0.36, 0.0, 0.12]}
+START_COLOR, TARGET_COLOR, TEXT_COLOR = (0.1, 0.3, 0.9), (0.0, 0.55, 0.0), (0.05, 0.05, 0.05)
 
-    def __init__(self, env, source, store, seeds, keep_failed: bool = False, realtime: bool = False):
+
+class TeleopWindow:
+    """The PyBullet GUI window a demonstrator works in: the camera on the workspace, no
+    "Synthetic Camera" preview panes, the start region's rectangle and a ring around the target
+    drawn on the table, and the keys and the episode count written beside them.
+
+    ``sliders``: keep the GUI side panel, where the slider source's "EE x"/"EE y" live;
+    without it (the mouse source) the panel is turned off and the scene fills the window.
+    """
+
+    def __init__(self, client, cfg, goal: int, sliders: bool):
+        self.client = client
+        self.cfg = cfg
+        self.goal = goal
+        self.sliders = sliders
+
+    def setup(self) -> None:
+        """Once, after the GUI opened: camera and panels (they outlive resetSimulation)."""
+        from dpkit.envs._bullet import p
+        c = self.client
+        for flag in (p.COV_ENABLE_RGB_BUFFER_PREVIEW, p.COV_ENABLE_DEPTH_BUFFER_PREVIEW,
+                     p.COV_ENABLE_SEGMENTATION_MARK_PREVIEW):
+            c.configureDebugVisualizer(flag, 0)
+        c.configureDebugVisualizer(p.COV_ENABLE_GUI, int(self.sliders))
+        c.resetDebugVisualizerCamera(**WINDOW_CAMERA)
+
+    def pause(self) -> None:
+        """No GUI frames until :meth:`draw` is done: with rendering on, every pybullet call
+        (the reset's URDF loads, each debug line) waits for a frame; measured under Xvfb,
+        reset and drawing took 7.6 s and 7.9 s rendering, 1.6 s and 0.3 s paused."""
+        from dpkit.envs._bullet import p
+        self.client.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0)
+
+    def draw(self, kept: int, attempts: int) -> None:
+        """After every reset: resetSimulation removes debug lines and texts, so all anew.
+        Then rendering resumes (see :meth:`pause`)."""
+        from dpkit.envs._bullet import p
+        c, cfg = self.client, self.cfg
+        self.pause()
+        z = 0.002
+        (x0, x1), (y0, y1) = cfg.start_x, cfg.start_y
+        corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        for a, b in zip(corners, corners[1:] + corners[:1]):
+            c.addUserDebugLine([a[0], a[1], z], [b[0], b[1], z], START_COLOR, lineWidth=2.0)
+        tx, ty = cfg.target
+        r = 2.5 * cfg.success_radius      # a ring around the marker disc (which is the success radius)
+        angles = np.linspace(0.0, 2 * np.pi, 33)
+        ring = [(tx + r * np.cos(t), ty + r * np.sin(t)) for t in angles]
+        for a, b in zip(ring, ring[1:]):
+            c.addUserDebugLine([a[0], a[1], z], [b[0], b[1], z], TARGET_COLOR, lineWidth=2.0)
+        c.addUserDebugText("start region", [x0, y1 + 0.03, z], START_COLOR, textSize=1.2)
+        c.addUserDebugText("target", [tx, ty + 1.3 * r, z], TARGET_COLOR, textSize=1.2)
+        c.addUserDebugText("r = reset episode   q = quit", self._legend(0), TEXT_COLOR, textSize=1.3)
+        # The counts change only when an episode ends, and a reset (this redraw) follows.
+        c.addUserDebugText(f"episodes kept {kept}/{self.goal}, attempts {attempts}", self._legend(1),
+                           TEXT_COLOR, textSize=1.3)
+        c.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1)
+
+    def _legend(self, line: int) -> list[float]:
+        """Where legend line ``line`` starts: on the table between the target and the camera,
+        near the middle of the screen (the slider mode's side panels cover its edges)."""
+        tx, ty = self.cfg.target
+        return [tx + 0.10 + 0.05 * line, ty - 0.15, 0.002]
+
+
+class TeleopSession:
+    """Turns input events into recorded episodes.
+
+    ``window`` (a :class:`TeleopWindow`, optional) is redrawn after every reset; the
+    session itself knows nothing about screens.
+    """
+
+    def __init__(self, env, source, store, seeds, keep_failed: bool = False, realtime: bool = False,
+                 first_attempt: int = 0, window=None):
         self.env = env
         self.source = source
+        self.window = window
         self.store = store
         self.seeds = iter(seeds)
         self.keep_failed = keep_failed
         self.realtime = realtime
         self._teleop_code = STRATEGIES.index("teleop")
+        self.first_attempt = first_attempt     # the attempt index of the first seed (``meta/attempt``)
         self.attempts = self.successes = self.kept = 0
 
     def _finish(self, steps: dict, seed: int, success: bool) -> None:
+        attempt = self.first_attempt + self.attempts     # one seed per attempt, as the scripted recorder
         self.attempts += 1
         self.successes += int(success)
         if steps and (success or self.keep_failed):
             arrays = {k: np.stack(v) for k, v in steps.items()}
-            self.store.append_episode(arrays, {"seed": seed, "success": int(success),
+            self.store.append_episode(arrays, {"seed": seed, "attempt": int(attempt), "success": int(success),
                                                "steps": len(steps["action"]), "strategy": self._teleop_code,
                                                "nudge": 0, "overshoot": 0})
             self.kept += 1
@@ -141,8 +236,12 @@ class TeleopSession:
         env = self.env
         while self.kept < max_episodes:
             seed = next(self.seeds)
+            if self.window is not None:
+                self.window.pause()
             obs, _ = env.reset(seed=seed)
             self.source.on_reset(obs["ee_pos"])
+            if self.window is not None:
+                self.window.draw(self.kept, self.attempts)     # and rendering resumes
             target = np.asarray(obs["ee_pos"], dtype=np.float64)
             steps: dict[str, list] = {}
             while True:
@@ -182,10 +281,13 @@ def record_teleop(cfg) -> dict:
     env = PushCubeEnv(cfg.env, gui=True)
     source_cls = SliderSource if cfg.expert == "teleop-sliders" else MouseSource
     source = source_cls(env.c, cfg.env)
-    start = int(store.attrs.get("attempts", 0))
+    window = TeleopWindow(env.c, cfg.env, goal=cfg.episodes, sliders=cfg.expert == "teleop-sliders")
+    window.setup()
+    start = next_attempt(store)      # after the store's last attempt, also after a kill -9
     seeds = (episode_seed(cfg.seed, start + i) for i in range(10**9))
     print(f"{cfg.expert}: drive the EE; r = end episode and reset, q = quit", flush=True)
-    session = TeleopSession(env, source, store, seeds, keep_failed=cfg.keep_failed, realtime=True)
+    session = TeleopSession(env, source, store, seeds, keep_failed=cfg.keep_failed, realtime=True,
+                            first_attempt=start, window=window)
     try:
         summary = session.run(cfg.episodes)
     finally:
@@ -194,4 +296,5 @@ def record_teleop(cfg) -> dict:
                      "attempts": session.attempts, "successes": session.successes,
                      "kept": session.kept, "strategies": {"teleop": session.attempts}})
         env.close()
+        store.close()                # release the store's write lock
     return summary
