@@ -39,10 +39,16 @@ def compare(a_dir: Path, b_dir: Path) -> dict:
         if not b.is_file():
             continue
         ea, eb = read(a), read(b)
+        # Fields that only one side's code writes (a newer dpkit adds them) are left out and listed.
+        fa = set().union(*(r.keys() for r in ea.values())) if ea else set()
+        fb = set().union(*(r.keys() for r in eb.values())) if eb else set()
+        only = sorted(fa ^ fb)
+        ea = {i: {k: v for k, v in r.items() if k not in only} for i, r in ea.items()}
+        eb = {i: {k: v for k, v in r.items() if k not in only} for i, r in eb.items()}
         differ = sorted(i for i in set(ea) | set(eb) if ea.get(i) != eb.get(i))
         rows.append({"policy": a.parent.name, "episodes": len(ea), "differ": differ,
                      "successes": [sum(r["success"] for r in ea.values()), sum(r["success"] for r in eb.values())],
-                     "fields": sorted(next(iter(ea.values())).keys()) if ea else []})
+                     "fields": sorted(next(iter(ea.values())).keys()) if ea else [], "fields_one_side_only": only})
     return {"a": str(a_dir), "b": str(b_dir), "policies": rows}
 
 
@@ -55,7 +61,9 @@ def main(argv=None) -> int:
     report = compare(Path(args.a), Path(args.b))
     for r in report["policies"]:
         print(f"{r['policy']:<16} {r['episodes']} episodes, {len(r['differ'])} differ; "
-              f"successes {r['successes'][0]} / {r['successes'][1]}")
+              f"successes {r['successes'][0]} / {r['successes'][1]}"
+              + (f" (compared without {', '.join(r['fields_one_side_only'])}: one side only)"
+                 if r["fields_one_side_only"] else ""))
     if args.out:
         Path(args.out).write_text(json.dumps(report, indent=1))
     return 1 if not report["policies"] or any(r["differ"] for r in report["policies"]) else 0
