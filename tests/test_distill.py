@@ -8,11 +8,14 @@ import torch
 from diffusers import DDIMScheduler
 
 from conftest import load_repo_script
-from dpkit.config import from_dict
+from dpkit.config import DpkitError, from_dict, parse_args
 from dpkit.distill.config import DistillConfig
 from dpkit.distill.consistency import consistency_distill
 from dpkit.distill.core import run_stage
-from dpkit.distill.progressive import halving_chain, progressive, stage_grids, two_step_target
+from dpkit.distill.progressive import (halving_chain, path_target, progressive, stage_grids, stage_paths, step_chain,
+                                       two_step_target)
+from dpkit.distill.run import student_sampling
+from dpkit.distill.temperature import temperature_schedule
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
 
@@ -82,6 +85,128 @@ def test_progressive_target_is_two_teacher_ddim_steps():
     assert torch.allclose(step, z_next, atol=1e-4)
 
 
+SEED_CHAIN = [100, 50, 25, 12, 6, 3, 1]          # the seed's Alg. 1: 100 halved with floor
+
+
+def test_explicit_chain_stage_paths():
+    assert step_chain(DistillConfig()) == [16, 8, 4, 2, 1]
+    assert step_chain(DistillConfig(chain=SEED_CHAIN, start_steps=16)) == SEED_CHAIN
+    model = toy_model()
+    for n in (50, 25, 6, 3):                      # the stages that halve: the two-step grids
+        t, path = stage_paths(model, n, 2 * n)
+        t2, mid, nxt = stage_grids(model, n)
+        assert torch.equal(t, t2) and torch.equal(path, torch.stack([mid, nxt], dim=1))
+    # 25 -> 12: the student's 12-point grid is not on the teacher's (99, 95, ..., 3); each
+    # student step follows the teacher's grid points in between, then lands on its own next point.
+    t, path = stage_paths(model, 12, 25)
+    assert t.tolist() == [99, 91, 82, 74, 66, 57, 49, 41, 32, 24, 16, 7]
+    assert path.tolist()[:3] == [[95, 91, 91], [87, 83, 82], [79, 75, 74]]
+    assert path.tolist()[-1] == [3, -1, -1]
+    # 3 -> 1: the single student step spans all three teacher steps.
+    t, path = stage_paths(model, 1, 3)
+    assert t.tolist() == [99] and path.tolist() == [[66, 32, -1]]
+
+
+def test_path_target_is_the_teachers_ddim_path():
+    teacher = toy_model()
+    for p in teacher.parameters():
+        p.data.normal_(0, 0.05)
+    cond = torch.randn(6, teacher.encoder.step_dim * 2)
+    z = torch.randn(6, 4, 2)
+    # a halving stage: exactly the two-step target
+    t, path = stage_paths(teacher, 5, 10)
+    t2, mid, nxt = stage_grids(teacher, 5)
+    k = torch.tensor([0, 1, 2, 3, 4, 4])
+    assert all(torch.equal(a, b) for a, b in zip(path_target(teacher, cond, z, t[k], path[k]),
+                                                 two_step_target(teacher, cond, z, t2[k], mid[k], nxt[k])))
+    # 25 -> 12: rows with two and with three teacher steps; z_end is the teacher's steps one by one,
+    # and one student DDIM step predicting the target lands on it.
+    t, path = stage_paths(teacher, 12, 25)
+    k = torch.tensor([0, 1, 2, 6, 10, 11])
+    target, z_end = path_target(teacher, cond, z, t[k], path[k])
+    for row in range(6):
+        x, cur = z[row:row + 1], t[k[row]].view(1)
+        for nxt_t in dict.fromkeys(path[k[row]].tolist()):
+            nxt_t = torch.tensor([nxt_t])
+            x = teacher.ddim_step(teacher.unet(x, cur, cond[row:row + 1]), cur, nxt_t, x)
+            cur = nxt_t
+        assert torch.allclose(x, z_end[row:row + 1], atol=1e-5), row
+    student = toy_model(prediction_type="sample", clip_sample=False)
+    assert torch.allclose(student.ddim_step(target, t[k], path[k, -1], z), z_end, atol=1e-4)
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"chain": [100]}, "chain needs the teacher's steps and a student's"),
+    ({"chain": [100, 50, 50, 1]}, "chain must be positive step counts falling"),
+    ({"chain": [100, 0]}, "chain must be positive step counts falling"),
+    ({"chain": [12, 25]}, "chain must be positive step counts falling"),
+    ({"start_steps": 12}, "start_steps = final_steps \\* 2\\^k"),
+    ({"temperature_from": 2}, "temperature_from must be 0 or 1"),
+    ({"temperature_from": -1}, "temperature_from must be 0 or 1"),
+])
+def test_chain_and_temperature_numbering_are_validated(changes, message):
+    cfg = DistillConfig(teacher="x", out="y", **changes)
+    with pytest.raises(DpkitError, match=message) as err:
+        cfg.validate()
+    assert "\n" not in str(err.value)
+    DistillConfig(teacher="x", out="y", start_steps=12, chain=SEED_CHAIN).validate()   # a chain replaces them
+
+
+def test_chain_longer_than_the_teachers_timesteps_is_refused():
+    cfg = DistillConfig(teacher="x", out="y", chain=[200, 100], progress=False)
+    with pytest.raises(DpkitError, match="more than the teacher's 100 training timesteps"):
+        progressive(toy_model(), toy_batches, 1, cfg, log=lambda *a: None)
+
+
+@pytest.mark.parametrize("start, scale, expected", [
+    (0, True, [2.0, 1.0, 2 / 3]),                 # dpkit's numbering: T_init first
+    (1, True, [1.0, 2 / 3, 0.5]),                 # the seed's Algorithm 2: s = 1..S
+    (0, False, [2.0, 2.0, 2.0]),                  # "Dest1": held at T_init
+    (1, False, [2.0, 2.0, 2.0]),
+])
+def test_temperature_schedule_numbering(start, scale, expected):
+    cfg = DistillConfig(method="temperature", t_init=2.0, stages=3, temperature_from=start, scale_temperature=scale)
+    stages = temperature_schedule(cfg, 7)
+    assert [s.temperature for s in stages] == pytest.approx(expected)
+    assert all(s.steps == 7 for s in stages)
+
+
+def _recipe(name: str) -> DistillConfig:
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "experiments" / name
+    cfg = parse_args(DistillConfig, ["teacher.ckpt", "--out", "o", "--config", str(path)], positional="teacher")
+    cfg.validate()
+    return cfg
+
+
+def test_seed_recipes_load_and_validate():
+    from pathlib import Path
+    for path in sorted((Path(__file__).resolve().parents[1] / "experiments").glob("distill-*.yaml")):
+        _recipe(path.name)
+    pd = _recipe("distill-progressive-seed.yaml")
+    assert step_chain(pd) == SEED_CHAIN and len(SEED_CHAIN) - 1 == 6        # steps-3 after five stages
+    assert (pd.student_prediction, pd.loss, pd.hard_weight, pd.soft_weight) == ("sample", "V4", 0.2, 0.8)
+    assert (pd.epochs_per_stage, pd.first_stage_factor, pd.ema) == (15, 1.0, 0.0)
+    assert student_sampling(pd) == ("ddim_grid", 1)
+    ours, seed = _recipe("distill-temperature.yaml"), _recipe("distill-temperature-seed.yaml")
+    assert [s.temperature for s in temperature_schedule(ours, 1)] == pytest.approx([2.0, 1.0, 2 / 3])
+    assert [s.temperature for s in temperature_schedule(seed, 1)] == pytest.approx([1.0, 2 / 3, 0.5])
+
+
+def test_two_stage_distillation_on_a_chain_that_does_not_halve():
+    cfg = DistillConfig(teacher="x", out="y", chain=[6, 4, 1], student_prediction="sample", loss="V4",
+                        hard_weight=0.2, soft_weight=0.8, first_stage_factor=1.0, ema=0.0, lr=1e-3, progress=False)
+    cfg.validate()
+    seen = []
+    student, records = progressive(toy_model(), lambda step, g: toy_batches(step, g, b=32), 10, cfg,
+                                   log=lambda *a: None, on_stage=lambda m, n, r: seen.append((n, r["teacher_steps"])))
+    assert [(r["teacher_steps"], r["student_steps"], r["iterations"]) for r in records] == [(6, 4, 10), (4, 1, 10)]
+    assert seen == [(4, 6), (1, 4)] and all(np.isfinite(r["loss"]) for r in records)
+    assert student_sampling(cfg) == ("ddim_grid", 1)
+    x = _samples(student, 1, "ddim_grid", n=8)
+    assert x.shape == (8, 4, 2) and torch.isfinite(x).all()
+
+
 @pytest.fixture(scope="module")
 def toy_teacher():
     model = toy_model()
@@ -130,6 +255,7 @@ def test_consistency_student_keeps_both_modes(toy_teacher):
 
 @pytest.mark.parametrize("argv", [
     ["--method", "progressive", "--start_steps", "4", "--loss", "V4", "--hard_weight", "0.2", "--soft_weight", "0.8"],
+    ["--method", "progressive", "--chain", "6,4,1", "--student_prediction", "sample", "--loss", "V4"],
     ["--method", "consistency"],
     ["--method", "temperature", "--stages", "2"],
     ["--config", "experiments/distill-staged-config1.yaml"],

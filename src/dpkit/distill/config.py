@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from dpkit.config import DpkitError
+from dpkit.config import DpkitError, check_seed
 
 METHODS = ("progressive", "temperature", "staged", "consistency")
 LOSSES = ("V1", "V2", "V3", "V4")
@@ -48,6 +48,11 @@ class DistillConfig:
     # progressive (Salimans & Ho 2022)
     start_steps: int = 16              # the teacher's sampler steps the chain starts from
     final_steps: int = 1               # halve down to this (2 or 1)
+    # Explicit sampler steps of the chain, the teacher's first (the seed's Alg. 1 halves 100 with
+    # floor: [100, 50, 25, 12, 6, 3, 1]); replaces start_steps/final_steps. A stage that does not
+    # halve exactly targets the teacher's DDIM path through its grid points between the student's
+    # t and t' (progressive.stage_paths). Empty: halve start_steps down to final_steps.
+    chain: list[int] = field(default_factory=list)
     # v_prediction + V2 by measurement (docs/distillation.md: the eps-teacher's weights read
     # as v are already right at low noise; 1-step success 60.2 % vs 39.6 % for sample + V1);
     # experiments/distill-progressive.yaml keeps the seed's sample + V1.
@@ -61,6 +66,9 @@ class DistillConfig:
     # temperature ("3a-2"): T_s = t_init / (s + 1), S stages, eps space
     t_init: float = 2.0
     stages: int = 3
+    # s of the first stage: 0 gives T = 2, 1, 0.67 (T_init first, as the seed's prose and
+    # Table 5.3); 1 the seed's Algorithm 2 as written (s = 1..S: T = 1, 0.67, 0.5)
+    temperature_from: int = 0
     scale_temperature: bool = True     # False: "Dest1", temperature held at t_init
     eval_steps: int = 2                # default steps of temperature/staged students
     # staged ("3a-3"): explicit stages
@@ -84,12 +92,36 @@ class DistillConfig:
             raise DpkitError(f"unknown lr_schedule '{self.lr_schedule}' (constant | cosine)")
         if not 0.0 <= self.ema < 1.0:
             raise DpkitError("ema must be in [0, 1)")
+        check_seed(self.seed, "--seed")
+        for name in ("batch_size", "stages", "eval_steps", "cd_grid", "cd_steps", "start_steps"):
+            if getattr(self, name) < 1:
+                raise DpkitError(f"{name} must be positive, got {getattr(self, name)}")
+        for name in ("threads", "steps_per_stage"):
+            if getattr(self, name) < 0:
+                raise DpkitError(f"{name} must be 0 or more, got {getattr(self, name)}")
+        for name in ("lr", "epochs_scale", "first_stage_factor", "sigma_data"):
+            if not 0 < getattr(self, name) < float("inf"):
+                raise DpkitError(f"{name} must be a positive number, got {getattr(self, name)}")
+        for name in ("weight_decay", "epochs_per_stage", "hard_weight", "soft_weight"):
+            if not 0 <= getattr(self, name) < float("inf"):
+                raise DpkitError(f"{name} must be 0 or more, got {getattr(self, name)}")
+        if not 0.0 <= self.cd_ema < 1.0:
+            raise DpkitError("cd_ema must be in [0, 1)")
         if self.student_prediction not in ("sample", "v_prediction"):
             raise DpkitError("student_prediction must be sample or v_prediction")
-        ratio = self.start_steps // max(1, self.final_steps)
-        if self.final_steps < 1 or self.start_steps % self.final_steps or ratio & (ratio - 1):
-            raise DpkitError("progressive needs start_steps = final_steps * 2^k (e.g. 16 and 1)")
+        if self.chain:
+            if len(self.chain) < 2:
+                raise DpkitError(f"chain needs the teacher's steps and a student's (e.g. [100, 50]), got {self.chain}")
+            if min(self.chain) < 1 or any(b >= a for a, b in zip(self.chain, self.chain[1:])):
+                raise DpkitError(f"chain must be positive step counts falling from stage to stage, got {self.chain}")
+        else:
+            ratio = self.start_steps // max(1, self.final_steps)
+            if self.final_steps < 1 or self.start_steps % self.final_steps or ratio & (ratio - 1):
+                raise DpkitError("progressive needs start_steps = final_steps * 2^k (e.g. 16 and 1) "
+                                 "or an explicit chain")
+        if self.temperature_from not in (0, 1):
+            raise DpkitError(f"temperature_from must be 0 or 1 (1: seed's Algorithm 2), got {self.temperature_from}")
         if self.method == "staged" and not self.schedule:
             raise DpkitError("method 'staged' needs a schedule (see experiments/distill-staged-*.yaml)")
         if self.temperature <= 0 or self.t_init <= 0:
-            raise DpkitError("temperatures must be positive")
+            raise DpkitError(f"temperature and t_init must be positive, got {self.temperature} and {self.t_init}")

@@ -18,7 +18,7 @@ from dpkit.data.store import EpisodeStore
 from dpkit.distill.config import DistillConfig
 from dpkit.distill.consistency import consistency_distill
 from dpkit.distill.core import store_batches
-from dpkit.distill.progressive import progressive
+from dpkit.distill.progressive import progressive, step_chain
 from dpkit.distill.temperature import temperature_distill, temperature_schedule
 from dpkit.outputs import prepare_output
 from dpkit.policy.checkpoint import git_commit, nonfinite_key, resolve
@@ -30,7 +30,7 @@ from dpkit.provenance import versions
 def student_sampling(cfg: DistillConfig) -> tuple[str, int]:
     """How a student of ``cfg.method`` samples by default: (sampler name, steps)."""
     if cfg.method == "progressive":
-        return "ddim_grid", cfg.final_steps
+        return "ddim_grid", step_chain(cfg)[-1]
     if cfg.method in ("temperature", "staged"):
         return "ddim_grid", cfg.eval_steps
     return "consistency", cfg.cd_steps

@@ -6,7 +6,9 @@ The student is a copy of the teacher in eps space; each stage fine-tunes it on
 
 with the teacher's prediction at the same noisy input and timestep, after which
 the student becomes the teacher of the next stage. ``temperature``:
-T_s = T_init / (s + 1) (or T_init throughout: the seed's "Dest1"). ``staged``:
+T_s = T_init / (s + 1) for s = 0..S-1, i.e. 2, 1, 0.67 (or T_init throughout: the
+seed's "Dest1"); ``temperature_from: 1`` counts s = 1..S as the seed's Algorithm 2
+(line 6 and 8) does: 1, 0.67, 0.5. ``staged``:
 an explicit list of stages (seed Table 5.3), each with its own temperature,
 length, learning rate and ``num_train_timesteps``, the number of points of the
 teacher's trailing timestep grid that training draws from (fewer points
@@ -32,7 +34,8 @@ from dpkit.policy.diffusion import DiffusionModel
 def temperature_schedule(cfg: DistillConfig, iters: int) -> list[StageConfig]:
     return [StageConfig(num_train_timesteps=100,
                         temperature=cfg.t_init / (s + 1) if cfg.scale_temperature else cfg.t_init,
-                        steps=iters, lr=cfg.lr) for s in range(cfg.stages)]
+                        steps=iters, lr=cfg.lr)
+            for s in range(cfg.temperature_from, cfg.temperature_from + cfg.stages)]
 
 
 def temperature_distill(teacher: DiffusionModel, batches, stages: list[StageConfig], per_epoch: int,
