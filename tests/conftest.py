@@ -45,14 +45,20 @@ SMALL_POLICY = ["--policy.unet.down_dims", "16,32", "--policy.unet.step_embed_di
 
 
 @pytest.fixture(scope="session")
-def tiny_policy(tmp_path_factory):
+def tiny_store(tmp_path_factory):
+    """3 recorded push-cube episodes, state only (session-wide: copy it before changing it)."""
+    from dpkit.record.recorder import RecordConfig, record
+    store = tmp_path_factory.mktemp("tiny") / "state.zarr"
+    record(RecordConfig(out=str(store), episodes=3, workers=1, progress=False))
+    return store
+
+
+@pytest.fixture(scope="session")
+def tiny_policy(tiny_store):
     """A state policy trained for a few steps on 3 recorded episodes (session-wide)."""
     from dpkit.cli.main import main
-    from dpkit.record.recorder import RecordConfig, record
-    root = tmp_path_factory.mktemp("tiny")
-    store = root / "state.zarr"
-    record(RecordConfig(out=str(store), episodes=3, workers=1, progress=False))
-    out = root / "policy"
+    store = tiny_store
+    out = store.parent / "policy"          # beside its store (tests find it as tiny_policy.parent / "state.zarr")
     with pytest.raises(SystemExit) as e:
         main(["train", "--data", str(store), "--out", str(out), "--train.steps", "12",
               "--train.ckpt_every", "6", "--train.val_every", "6", *SMALL_POLICY])

@@ -174,10 +174,14 @@ def test_eval_resume_keys_on_the_checkpoint_not_its_name(tiny_policy, tmp_path, 
 
     from dpkit.eval.config import EvalConfig
     from dpkit.eval.evaluate import evaluate
+    from dpkit.policy.checkpoint import weights_crc
     other = tmp_path / "other" / "policy"
     shutil.copytree(tiny_policy / "policy", other)
     weights = other / "policy.safetensors"
     save_file({k: v + 1e-3 if v.is_floating_point() else v for k, v in load_file(weights).items()}, weights)
+    meta = json.loads((other / "policy.json").read_text())      # another checkpoint, not a corrupted one:
+    meta["weights_crc32"] = weights_crc(load_file(weights))      # its JSON names its own weights
+    (other / "policy.json").write_text(json.dumps(meta))
 
     def run(ckpt):
         evaluate(EvalConfig(checkpoints=[str(ckpt)], out=str(tmp_path / "ev"), names=["p"], episodes=2,

@@ -37,10 +37,38 @@ def _fmt(where: str) -> str:
     return f"'{where}'" if where else "config"
 
 
-def _parse_scalar_text(text: str) -> Any:
+MAX_VALUES = 10**6          # values a recipe or option may hold once its YAML aliases are expanded
+
+
+def _expanded_size(value: Any, seen: dict[int, int], limit: int) -> int:
+    """How many values ``value`` holds with every shared (aliased) part counted each time
+    it occurs; stops counting past ``limit``."""
+    if not isinstance(value, (dict, list, tuple)):
+        return 1
+    if id(value) in seen:
+        return seen[id(value)]
+    seen[id(value)] = limit + 1          # a cycle (``&a [*a]``) counts as too many
+    total = 1
+    for item in (list(value.keys()) + list(value.values())) if isinstance(value, dict) else value:
+        total += _expanded_size(item, seen, limit)
+        if total > limit:
+            break
+    seen[id(value)] = total
+    return total
+
+
+def _safe_yaml(text: str, where: str) -> Any:
+    """``yaml.safe_load`` that refuses an alias bomb (a few lines that expand to billions of values)."""
+    data = yaml.safe_load(text)
+    if isinstance(data, (dict, list)) and _expanded_size(data, {}, MAX_VALUES) > MAX_VALUES:
+        raise DpkitError(f"{where}: its YAML aliases expand to more than {MAX_VALUES:,} values")
+    return data
+
+
+def _parse_scalar_text(text: str, where: str = "") -> Any:
     """A command-line string read as YAML (numbers, booleans, null, lists)."""
     try:
-        return yaml.safe_load(text)
+        return _safe_yaml(text, f"'{where}'" if where else "a command-line value")
     except yaml.YAMLError:
         return text
 
@@ -82,7 +110,7 @@ def coerce(tp: Any, value: Any, where: str = "") -> Any:
         if isinstance(value, str):
             text = value.strip()
             if text.startswith("["):
-                value = _parse_scalar_text(text)
+                value = _parse_scalar_text(text, where)
             elif text == "":
                 value = []
             else:
@@ -98,9 +126,9 @@ def coerce(tp: Any, value: Any, where: str = "") -> Any:
             item = args[0] if args else Any
             out = [coerce(item, v, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(out) if origin is tuple else out
-    if origin is dict:
+    if origin is dict or tp is dict:
         if isinstance(value, str):
-            value = _parse_scalar_text(value)
+            value = _parse_scalar_text(value, where)
         if not isinstance(value, dict):
             raise DpkitError(f"{_fmt(where)}: expected a mapping, got {value!r}")
         kt, vt = get_args(tp) or (Any, Any)
@@ -130,9 +158,12 @@ def coerce(tp: Any, value: Any, where: str = "") -> Any:
         if isinstance(value, bool):
             raise DpkitError(f"{_fmt(where)}: expected a number, got {value!r}")
         try:
-            return float(value)
+            number = float(value)
         except (TypeError, ValueError):
             raise DpkitError(f"{_fmt(where)}: expected a number, got {value!r}") from None
+        if number != number:            # NaN is never a setting (it passes every < and > check)
+            raise DpkitError(f"{where or 'config'} must be a finite number, got {value!r}")
+        return number
     if tp is str:
         if isinstance(value, (dict, list)):
             raise DpkitError(f"{_fmt(where)}: expected a string, got {value!r}")
@@ -180,6 +211,26 @@ def to_dict(cfg) -> dict:
     return conv(cfg)
 
 
+MAX_SEED = 2**63 - 1        # torch.manual_seed and numpy's SeedSequence both take 0 .. this
+
+
+def check_seed(value: int, name: str = "seed") -> None:
+    """A seed is an integer in 0 .. 2^63 - 1 (one line otherwise)."""
+    if not 0 <= value <= MAX_SEED:
+        raise DpkitError(f"{name} must be an integer in 0 .. 2^63-1, got {value}")
+
+
+def check_workers(value: int, name: str = "workers") -> None:
+    """A number of worker processes: 0 or more, at most 4 per CPU core (more is a typo that
+    would start thousands of processes)."""
+    import os
+    most = 4 * (os.cpu_count() or 1)
+    if value < 0:
+        raise DpkitError(f"{name} must be 0 or more, got {value}")
+    if value > most:
+        raise DpkitError(f"{name} {value} is more than 4 per CPU core ({most} here)")
+
+
 def first_line(exc: BaseException) -> str:
     """The first line of an exception's message (for one-line errors), or the name of its
     type when it has no message."""
@@ -194,9 +245,11 @@ def load_recipe(path: str | Path) -> dict:
         raise DpkitError(f"recipe file not found: {path}")
     try:
         text = path.read_text()
-        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        data = json.loads(text) if path.suffix == ".json" else _safe_yaml(text, f"recipe {path}")
+    except (ValueError, yaml.YAMLError) as exc:       # ValueError: JSON errors, bytes that are not UTF-8
         raise DpkitError(f"cannot parse recipe {path}: {first_line(exc)}") from None
+    except OSError as exc:
+        raise DpkitError(f"cannot read recipe {path}: {exc.strerror or exc}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

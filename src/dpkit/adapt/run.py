@@ -36,6 +36,8 @@ class AdaptConfig:
             raise DpkitError("need 1 <= base_steps <= max_steps")
         if not 0 < self.adaptive.min_speed <= 1:
             raise DpkitError("min_speed must be in (0, 1]")
+        if self.adaptive.probes < 1 or self.adaptive.probe_steps < 1 or not self.adaptive.disagreement_scale > 0:
+            raise DpkitError("adaptive.probes, probe_steps and disagreement_scale must be positive")
 
 
 def make_adaptive(cfg: AdaptConfig) -> dict:

@@ -32,6 +32,8 @@ class Config:
         if self.format not in FORMATS:
             raise DpkitError(f"export needs --format {' or '.join(FORMATS)}"
                              + (f" (got '{self.format}')" if self.format else ""))
+        if not 0 <= self.fps < float("inf"):
+            raise DpkitError(f"--fps must be 0 (the store's) or a positive number, got {self.fps}")
 
 
 def run(cfg: Config) -> int:

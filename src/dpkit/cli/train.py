@@ -15,6 +15,8 @@ USAGE = "--data DATA.zarr --out DIR [--preset tiny|chi2023] [--obs state|rgb|seg
 
 def run(cfg: TrainConfig) -> int:
     result = train(cfg)
+    if not result.get("main_process", True):     # several processes (torchrun): the main one reports
+        return 0
     if "runs" in result:                  # --seeds: one run per seed
         for r in result["runs"]:
             print(f"seed {r['seed']}: {r['steps']} steps in {r['train_seconds']:.0f} s, loss {r['train_loss']:.4f}, "

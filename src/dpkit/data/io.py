@@ -101,6 +101,9 @@ def _meta_value(value: np.ndarray, where: str):
 
 def read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """(data arrays, per-episode numbers) of one episode file."""
+    import zipfile
+    if not zipfile.is_zipfile(path):           # np.load would take it for a pickle
+        raise DpkitError(f"{path}: not a readable .npz file (not a zip archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             items = {k: np.asarray(z[k]) for k in z.files}
@@ -108,7 +111,7 @@ def read_npz(path: Path) -> tuple[dict[str, np.ndarray], dict[str, float]]:
         if "pickle" in str(exc).lower():
             raise DpkitError(f"{path}: holds object arrays (pickled); dpkit reads plain arrays only") from None
         raise DpkitError(f"{path}: not a readable .npz file ({exc})") from None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, zipfile.BadZipFile) as exc:
         raise DpkitError(f"{path}: not a readable .npz file ({exc})") from None
     data, meta = {}, {}
     for key, value in items.items():
@@ -146,12 +149,17 @@ def import_npz(src: str | Path, out: str | Path, lowdim=(), images=(), action: s
     attrs = {k: v for k, v in attrs.items() if k not in _STORE_OWN}
     attrs["source"] = {"format": "npz", "path": str(src), "files": len(files)}
     store = EpisodeStore.create(prepare_out(out, overwrite, "store", inputs=[src]), attrs)
-    for path in files:
-        data, meta = first if path == files[0] else read_npz(path)
-        try:
-            store.append_episode(data, meta)
-        except DpkitError as exc:
-            raise DpkitError(f"{path.name}: {exc}") from None
+    try:
+        for path in files:
+            data, meta = first if path == files[0] else read_npz(path)
+            try:
+                store.append_episode(data, meta)
+            except DpkitError as exc:
+                raise DpkitError(f"{path.name}: {exc}") from None
+    except BaseException:                       # a failed import leaves no half-made store
+        import shutil
+        shutil.rmtree(store.path, ignore_errors=True)
+        raise
     return store
 
 

@@ -200,7 +200,11 @@ class EpisodeStore:
         return self.group["data"][key]
 
     def meta(self, name: str) -> np.ndarray:
-        return np.asarray(self.group["meta"][name][: self.n_episodes])
+        arr = self.group["meta"][name]
+        try:
+            return np.asarray(arr[: self.n_episodes])
+        except Exception as exc:  # a corrupted chunk: codec errors of many types
+            raise DpkitError(f"store {self.path}: cannot read meta/{name}: {first_line(exc)}") from None
 
     def episode_slice(self, i: int) -> slice:
         if not 0 <= i < self.n_episodes:
@@ -294,6 +298,9 @@ class EpisodeStore:
             raise DpkitError(f"episode keys {sorted(arrays)} differ from the store's {sorted(existing)}")
         for key, value in arrays.items():
             value = np.asarray(value)
+            if value.dtype.kind not in "biuf":          # text, complex, objects, dates: not data
+                raise DpkitError(f"episode array {key} has dtype {value.dtype}; a store holds real numbers "
+                                 f"(bool, int, uint, float)")
             if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
                 raise DpkitError(f"episode array {key} contains NaN/inf")
         meta = dict(meta or {})

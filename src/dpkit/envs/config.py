@@ -83,13 +83,24 @@ class PushCubeConfig:
                 f"unknown action mode '{self.action_mode}' (known: {', '.join(ACTION_MODES)})")
         if self.latency not in LATENCY_MODES:
             raise DpkitError(f"unknown latency mode '{self.latency}' (known: {', '.join(LATENCY_MODES)})")
-        ratio = self.physics_hz / self.control_hz
-        if self.control_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
+        finite = 0 < self.control_hz < float("inf") and 0 < self.physics_hz < float("inf")
+        ratio = self.physics_hz / self.control_hz if finite else 0.0
+        if not finite or abs(ratio - round(ratio)) > 1e-9 or ratio < 1:
             raise DpkitError("physics_hz must be a positive multiple of control_hz")
         if self.max_steps < 1:
             raise DpkitError("max_steps must be at least 1")
-        if self.image_size < 16:
-            raise DpkitError("image_size must be at least 16")
+        for name in ("image_size", "render_size"):
+            if not 16 <= getattr(self, name) <= 4096:
+                raise DpkitError(f"{name} must be in 16 .. 4096 pixels, got {getattr(self, name)}")
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise DpkitError(f"time_limit_s must be positive (or null: no limit), got {self.time_limit_s}")
+        if not (self.success_radius > 0 and self.max_ee_step > 0):
+            raise DpkitError("success_radius and max_ee_step must be positive")
+        for name in ("fixed_latency_s", "cube_friction", "table_friction", "ee_height"):
+            if getattr(self, name) < 0:
+                raise DpkitError(f"{name} must be 0 or more, got {getattr(self, name)}")
+        if not 0 < self.camera_fov < 180:
+            raise DpkitError(f"camera_fov must be in (0, 180) degrees, got {self.camera_fov}")
         if not (self.cube_size > 0 and self.cube_mass > 0 and self.light_intensity > 0
                 and self.distractor_size > 0):
             raise DpkitError("cube_size, cube_mass, light_intensity and distractor_size must be positive")

@@ -88,6 +88,8 @@ class GymConfig:
         self.env_kwargs = {k: _parse_scalar_text(v) if isinstance(v, str) else v for k, v in self.env_kwargs.items()}
         if self.image_size and len(self.image_size) != 2:
             raise DpkitError("gym.image_size must be [H, W]")
+        if self.max_steps < 0 or any(n < 1 for n in self.image_size):
+            raise DpkitError("gym.max_steps must be 0 (the env's limit) or more, gym.image_size positive")
         for key, src in self.obs.items():
             parse_source(src, key)
         self.success.validate()

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dpkit.config import DpkitError, from_dict
+from dpkit.config import DpkitError, check_seed, check_workers, from_dict
 from dpkit.envs.config import IMAGE_KEYS, PushCubeConfig
 from dpkit.envs.generic import GymConfig
 from dpkit.envs.vary import parse as parse_vary
@@ -24,6 +24,9 @@ def known_samplers() -> tuple[str, ...]:
     """The sampler names a policy can be loaded with (dpkit.policy.samplers' registry)."""
     from dpkit.policy.samplers import sampler_names     # imports torch: only when a sampler is named
     return sampler_names()
+
+
+MAX_EPISODES = 10**7        # per evaluation: more is a typo
 
 
 @dataclass
@@ -83,6 +86,12 @@ class EvalConfig:
             raise DpkitError("eval needs --out DIR")
         if self.episodes < 1 or self.group < 1 or self.workers < 0:
             raise DpkitError("episodes and group must be positive, workers non-negative")
+        if self.episodes > MAX_EPISODES:
+            raise DpkitError(f"--episodes {self.episodes} is more than one evaluation takes ({MAX_EPISODES:,})")
+        check_workers(self.workers, "--workers")
+        check_seed(self.seed, "--seed")
+        if self.threads < 0 or self.action_steps < 0 or self.fixed_latency_s < 0:
+            raise DpkitError("threads, action_steps and fixed_latency_s must be 0 or more")
         if self.variant not in VARIANTS:
             raise DpkitError(f"unknown env '{self.variant}' (known: {', '.join(VARIANTS)})")
         if self.latency not in ("", "none", "measured", "fixed", "profile"):

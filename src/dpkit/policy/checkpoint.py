@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import subprocess
+import zlib
 from pathlib import Path
 
 import torch
@@ -64,8 +65,20 @@ def write_dir_atomically(final: Path, files: dict[str, object]) -> Path:
     return final
 
 
+def weights_crc(tensors: dict[str, torch.Tensor]) -> int:
+    """CRC32 over every tensor's name, dtype, shape and bytes, in name order: policy.json
+    keeps it (``weights_crc32``), so a flipped bit in the weights is found on loading."""
+    crc = 0
+    for key in sorted(tensors):
+        t = tensors[key].detach().cpu().contiguous()
+        crc = zlib.crc32(f"{key}|{t.dtype}|{tuple(t.shape)}".encode(), crc)
+        crc = zlib.crc32(t.reshape(-1).view(torch.uint8).numpy(), crc)
+    return crc
+
+
 def save_policy(path: str | Path, state_dict: dict[str, torch.Tensor], meta: dict) -> Path:
-    meta = {"format": "dpkit-policy", "schema_version": POLICY_SCHEMA, **meta}
+    meta = {"format": "dpkit-policy", "schema_version": POLICY_SCHEMA, **meta,
+            "weights_crc32": weights_crc(state_dict)}
     return write_dir_atomically(Path(path), {WEIGHTS: state_dict, META: meta})
 
 
@@ -86,6 +99,8 @@ def read_meta(path: str | Path) -> dict:
         meta = json.loads((p / META).read_text())
     except (OSError, ValueError) as exc:
         raise DpkitError(f"cannot read {p / META}: {exc}") from None
+    if not isinstance(meta, dict):
+        raise DpkitError(f"cannot read {p / META}: a JSON object was expected, it holds a {type(meta).__name__}")
     version = meta.get("schema_version")
     if meta.get("format") != "dpkit-policy" or version not in READABLE_SCHEMAS:
         raise DpkitError(f"checkpoint {p} has schema version {version!r} (format {meta.get('format')!r}); "

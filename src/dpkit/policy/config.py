@@ -91,6 +91,19 @@ class PolicyConfig:
             raise DpkitError(f"unknown sampler '{self.diffusion.sampler}' (known: {', '.join(sampler_names())})")
         if self.diffusion.inference_steps < 1:
             raise DpkitError("diffusion.inference_steps must be positive")
+        enc, unet = self.encoder, self.unet
+        sizes = {"n_obs_steps": self.n_obs_steps, "horizon": self.horizon,
+                 "diffusion.num_train_timesteps": self.diffusion.num_train_timesteps,
+                 "encoder.keypoints": enc.keypoints, "encoder.feature_dim": enc.feature_dim,
+                 "encoder.crop": enc.crop, "encoder.group_size": enc.group_size,
+                 "encoder.widths": min(enc.widths), "encoder.blocks": min(enc.blocks),
+                 "unet.down_dims": min(unet.down_dims, default=0), "unet.kernel_size": unet.kernel_size,
+                 "unet.n_groups": unet.n_groups, "unet.step_embed_dim": unet.step_embed_dim}
+        for name, value in sizes.items():
+            if value < 1:
+                raise DpkitError(f"policy.{name} must be positive, got {value}")
+        if not self.diffusion.sigma_data > 0:
+            raise DpkitError(f"policy.diffusion.sigma_data must be positive, got {self.diffusion.sigma_data}")
         if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
             raise DpkitError("n_action_steps must fit in the horizon after the observation steps")
         if self.horizon % (2 ** (len(self.unet.down_dims) - 1)):

@@ -7,7 +7,7 @@ import torch
 
 from dpkit.config import DpkitError, from_dict, to_dict
 from dpkit.policy.base import Policy
-from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, resolve, save_policy
+from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, resolve, save_policy, weights_crc
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
 from dpkit.policy.features import lowdim_feature
@@ -128,8 +128,19 @@ def load_diffusion_policy(path, sampler: str = "", meta: dict | None = None) -> 
     kind = meta.get("kind", "diffusion")
     if kind != "diffusion":
         raise DpkitError(f"checkpoint {resolve(path)} holds a '{kind}' policy, not a diffusion policy")
-    cfg = from_dict(PolicyConfig, meta["policy_config"])
-    model = DiffusionModel(cfg, int(meta["lowdim_dim"]), int(meta["action_dim"]))
+    where = f"checkpoint {resolve(path)}"
+    for key, kind, what in (("policy_config", dict, "a mapping"), ("normalizer", dict, "a mapping"),
+                            ("lowdim_dim", int, "a positive integer"), ("action_dim", int, "a positive integer")):
+        value = meta.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool) or (kind is int and value < 1):
+            raise DpkitError(f"{where}: policy.json " + (f"lacks '{key}'" if key not in meta else
+                                                         f"'{key}' is not {what}: {value!r}"))
+    try:
+        cfg = from_dict(PolicyConfig, meta["policy_config"])
+        normalizer = Normalizer(meta["normalizer"])
+    except DpkitError as exc:
+        raise DpkitError(f"{where}: policy.json: {exc}") from None
+    model = DiffusionModel(cfg, meta["lowdim_dim"], meta["action_dim"])
     state = read_weights(path)
     expected = model.state_dict()
     for key, tensor in state.items():
@@ -145,5 +156,9 @@ def load_diffusion_policy(path, sampler: str = "", meta: dict | None = None) -> 
     if missing or unexpected:
         raise DpkitError(f"checkpoint {resolve(path)}: weights do not match its config "
                          f"(missing {len(missing)}, unexpected {len(unexpected)} tensors)")
-    policy = DiffusionPolicy(cfg, model, Normalizer(meta["normalizer"]), meta)
+    crc = meta.get("weights_crc32")         # checkpoints written before it was kept have none
+    if crc is not None and weights_crc(state) != crc:
+        raise DpkitError(f"checkpoint {resolve(path)}: policy.safetensors fails its checksum "
+                         f"(corrupted weights, or not the ones its policy.json was written with)")
+    policy = DiffusionPolicy(cfg, model, normalizer, meta)
     return policy.use_sampler(sampler) if sampler else policy

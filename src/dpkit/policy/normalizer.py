@@ -15,11 +15,18 @@ class Normalizer:
     def __init__(self, stats: dict[str, dict[str, list[float]]]):
         self.stats = stats
         self._t: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
+        if not isinstance(stats, dict):
+            raise DpkitError(f"normaliser statistics must be a mapping of key -> min/max, got {type(stats).__name__}")
         for key, s in stats.items():
-            lo = np.asarray(s["min"], dtype=np.float32).reshape(-1)
-            hi = np.asarray(s["max"], dtype=np.float32).reshape(-1)
+            try:
+                lo = np.asarray(s["min"], dtype=np.float32).reshape(-1)
+                hi = np.asarray(s["max"], dtype=np.float32).reshape(-1)
+            except (KeyError, TypeError, ValueError):
+                raise DpkitError(f"normaliser of '{key}': needs lists of numbers 'min' and 'max'") from None
             if lo.shape != hi.shape:
                 raise DpkitError(f"normaliser of '{key}': {lo.size} minima but {hi.size} maxima")
+            if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+                raise DpkitError(f"normaliser of '{key}': its minima or maxima hold NaN or inf")
             span = hi - lo
             # A constant dimension maps to 0 instead of dividing by zero.
             scale = np.where(span > 1e-8, 2.0 / np.maximum(span, 1e-8), 1.0).astype(np.float32)

@@ -24,9 +24,9 @@ import numpy as np
 import torch
 
 from dpkit import seeding
-from dpkit.config import DpkitError, save_config
+from dpkit.config import DpkitError, first_line, save_config
 from dpkit.data.store import EpisodeStore
-from dpkit.policy.checkpoint import git_commit, read_weights, write_dir_atomically
+from dpkit.policy.checkpoint import git_commit, read_weights, weights_crc, write_dir_atomically
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.train_config import TrainConfig, resolved
 from dpkit.policy.diffusion_policy import DiffusionPolicy
@@ -69,6 +69,15 @@ def _optimizer_from_tensors(opt, tensors: dict[str, torch.Tensor], meta: dict) -
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
+def _accelerate_options() -> dict:
+    """Several processes and no GPU (``torchrun --nproc_per_node 2 -m dpkit train ...``):
+    Accelerate makes them one gloo group only when told ``cpu=True`` -- otherwise every
+    process would train alone, each on its share of the batch, all writing --out."""
+    import os
+    world = int(os.environ.get("WORLD_SIZE") or 1)
+    return {"cpu": True} if world > 1 and not torch.cuda.is_available() else {}
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig):
         from accelerate import Accelerator
@@ -79,7 +88,10 @@ class Trainer:
         loop = cfg.train
         if loop.threads:
             torch.set_num_threads(loop.threads)
-        self.accelerator = Accelerator()
+        self.accelerator = Accelerator(**_accelerate_options())
+        world = self.accelerator.num_processes
+        if loop.batch_size % world:            # unequal shares would weigh the windows unequally
+            raise DpkitError(f"train.batch_size {loop.batch_size} is not a multiple of the {world} processes")
         self.store = EpisodeStore.open(cfg.data)
         self.data = PolicyData(self.store, cfg.policy, loop.val_fraction, cfg.seed)
         if len(self.data.train_windows) == 0:
@@ -124,11 +136,11 @@ class Trainer:
         ema_sd = self.ema.state_dict()
         shadow = {f"ema.{i}": t for i, t in enumerate(ema_sd.pop("shadow_params"))}
         model = {f"model.{k}": v for k, v in self.accelerator.unwrap_model(self.ddp_model).state_dict().items()}
+        tensors = {**model, **opt_tensors, **shadow}
         state = {"step": self.step, "seconds": self.seconds, "lr_schedule": self.lr_schedule.state_dict(),
                  "optimizer": opt_meta, "ema": ema_sd, "last_loss": self.last_loss, "last_val": self.last_val,
-                 "steps_total": loop.steps}
-        write_dir_atomically(self.out / STATE_DIR, {"state.safetensors": {**model, **opt_tensors, **shadow},
-                                                    "state.json": state})
+                 "steps_total": loop.steps, "tensors_crc32": weights_crc(tensors)}
+        write_dir_atomically(self.out / STATE_DIR, {"state.safetensors": tensors, "state.json": state})
         # The inference policy: EMA weights.
         self.ema.store(self.model.parameters())
         self.ema.copy_to(self.model.parameters())
@@ -140,9 +152,26 @@ class Trainer:
     def load(self, run_dir: Path) -> None:
         sdir = run_dir / STATE_DIR
         if not (sdir / "state.json").is_file():
+            # Killed between the two renames of write_dir_atomically: the previous checkpoint
+            # is still whole under its ".old" name.
+            old = sorted(run_dir.glob(f".{STATE_DIR}.old-*"), key=lambda d: d.stat().st_mtime)
+            sdir = old[-1] if old and (old[-1] / "state.json").is_file() else sdir
+        if not (sdir / "state.json").is_file():
             raise DpkitError(f"nothing to resume in {run_dir} (no {STATE_DIR}/state.json)")
-        state = json.loads((sdir / "state.json").read_text())
         tensors = read_weights(sdir, "state.safetensors")
+        try:
+            self._load(json.loads((sdir / "state.json").read_text()), tensors)
+        except DpkitError:
+            raise
+        except Exception as exc:  # a broken state.json: JSON, key, type and torch errors
+            raise DpkitError(f"cannot resume {run_dir}: {STATE_DIR} is unreadable or incomplete "
+                             f"({type(exc).__name__}: {first_line(exc)})") from None
+
+    def _load(self, state: dict, tensors: dict[str, torch.Tensor]) -> None:
+        crc = state.get("tensors_crc32")          # runs saved before it was kept have none
+        if crc is not None and weights_crc(tensors) != crc:
+            raise DpkitError(f"cannot resume {self.out}: {STATE_DIR}/state.safetensors fails its checksum "
+                             f"(corrupted); resume from a copy or train anew")
         model_sd = {k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")}
         self.model.load_state_dict(model_sd)
         _optimizer_from_tensors(self.optimizer, tensors, state["optimizer"])
@@ -190,7 +219,8 @@ class Trainer:
                   f"(encoder {sum(p.numel() for p in self.model.encoder.parameters()):,}, "
                   f"U-Net {sum(p.numel() for p in self.model.unet.parameters()):,}); "
                   f"{len(self.data.train_windows)} training windows from "
-                  f"{len(self.data.train_episodes)} episodes", flush=True)
+                  f"{len(self.data.train_episodes)} episodes"
+                  + (f"; {acc.num_processes} processes share each batch" if acc.num_processes > 1 else ""), flush=True)
         losses_path = self.out / "losses.jsonl"
         if main and losses_path.exists():          # drop the lines after the checkpoint we resume from
             kept = [ln for ln in losses_path.read_text().splitlines() if ln and json.loads(ln)["step"] <= self.step]
@@ -219,10 +249,11 @@ class Trainer:
                 self.lr_schedule.step()
                 self.ema.step(self.model.parameters())
                 self.step += 1
-                self.last_loss = float(loss.detach())
+                if world > 1:   # the whole batch's loss: the mean of the processes' shares (NaN stops all)
+                    self.last_loss = float(acc.gather(loss.detach().reshape(1)).mean())
+                else:
+                    self.last_loss = float(loss.detach())
                 finite = math.isfinite(self.last_loss)
-                if world > 1:                      # all processes stop at the same step
-                    finite = bool(acc.gather(torch.tensor([float(finite)], device=acc.device)).all())
                 if not finite:
                     raise DpkitError(f"training diverged: the loss is {self.last_loss} at step {self.step} "
                                      f"(the last checkpoint is kept; try a lower --train.lr)")
@@ -251,7 +282,8 @@ class Trainer:
                 log.close()
             if writer:
                 writer.close()
-        return {"out": str(self.out), "steps": self.step, "train_loss": self.last_loss, "val_loss": self.last_val,
+        return {"out": str(self.out), "main_process": main, "steps": self.step, "train_loss": self.last_loss,
+                "val_loss": self.last_val,
                 "train_seconds": self.seconds, "parameters": self.policy.parameters,
                 "samples_per_second": self.step * loop.batch_size / max(self.seconds, 1e-9)}
 
@@ -269,7 +301,7 @@ def train(cfg: TrainConfig) -> dict:
     if not cfg.resume:
         # A new run: an existing --out is refused (or, with --overwrite, replaced if it is an
         # earlier dpkit training); every process checks before the main one changes anything.
-        state = PartialState()
+        state = PartialState(**_accelerate_options())
         check_output(cfg.out, "train", cfg.overwrite, inputs=[cfg.data])
         state.wait_for_everyone()
         if state.is_main_process:
@@ -300,7 +332,7 @@ def train_seeds(cfg: TrainConfig) -> dict:
     from accelerate import PartialState
 
     out = Path(cfg.out)
-    main = PartialState().is_main_process        # under accelerate launch: every process runs each seed
+    main = PartialState(**_accelerate_options()).is_main_process    # several processes: each runs every seed
     if main:
         out.mkdir(parents=True, exist_ok=True)
         save_config(cfg, out / "train_config.yaml")
@@ -314,6 +346,6 @@ def train_seeds(cfg: TrainConfig) -> dict:
             print(f"seed {seed}: {run_dir}", flush=True)
         runs.append({"seed": seed, **train(sub)})
     losses = [r["train_loss"] for r in runs]
-    return {"out": str(out), "seeds": list(cfg.seeds), "runs": runs, "steps": runs[-1]["steps"],
+    return {"out": str(out), "main_process": main, "seeds": list(cfg.seeds), "runs": runs, "steps": runs[-1]["steps"],
             "train_seconds": sum(r["train_seconds"] for r in runs),
             "train_loss_mean": float(np.mean(losses)), "train_loss_std": float(np.std(losses))}

@@ -7,9 +7,13 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from dpkit.config import DpkitError, fold_aliases, from_dict, load_recipe, merge
+from dpkit.config import DpkitError, check_seed, fold_aliases, from_dict, load_recipe, merge
 from dpkit.data.store import read_attrs
 from dpkit.policy.config import PolicyConfig, preset, with_store_inputs
+
+
+MAX_STEPS = 10**9        # training steps: more is a typo (10^9 tiny steps take years)
+MAX_BATCH = 2**16        # windows per batch
 
 
 @dataclass
@@ -47,6 +51,9 @@ class LoopConfig:
         for name in ("warmup_steps", "val_windows", "threads"):
             if getattr(self, name) < 0:
                 raise DpkitError(f"train.{name} must be 0 or more, got {getattr(self, name)}")
+        for name, most in (("steps", MAX_STEPS), ("batch_size", MAX_BATCH)):
+            if getattr(self, name) > most:
+                raise DpkitError(f"train.{name} {getattr(self, name)} is more than a run takes ({most:,})")
         if finite("lr") <= 0:
             raise DpkitError(f"train.lr must be positive, got {self.lr}")
         for name in ("weight_decay", "obs_noise"):
@@ -85,7 +92,8 @@ class TrainConfig:
             raise DpkitError("train needs --out DIR")
         self.policy.validate()
         self.train.validate()
-        if len(set(self.seeds)) != len(self.seeds) or any(s < 0 for s in self.seeds):
+        check_seed(self.seed, "--seed")
+        if len(set(self.seeds)) != len(self.seeds) or any(not 0 <= s < 2**63 for s in self.seeds):
             raise DpkitError(f"--seeds must be distinct non-negative integers, got {list(self.seeds)}")
 
 

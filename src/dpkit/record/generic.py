@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpkit.config import DpkitError, save_config, to_dict
+from dpkit.config import DpkitError, check_seed, save_config, to_dict
 from dpkit.data.store import EpisodeStore
 from dpkit.envs.generic import GymConfig, GymEnv
 from dpkit.stats import wilson_interval
@@ -52,6 +52,7 @@ class GymRecordConfig:
             raise DpkitError(f"expert '{self.expert}' is not module:callable, zero or random")
         if self.episodes < 1:
             raise DpkitError("--episodes must be at least 1")
+        check_seed(self.seed, "--seed")
 
 
 def load_expert(name: str):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpkit.config import DpkitError, from_dict, to_dict
+from dpkit.config import DpkitError, check_seed, check_workers, from_dict, to_dict
 from dpkit.envs.config import PushCubeConfig
 from dpkit.stats import wilson_interval
 from dpkit.provenance import versions
@@ -63,6 +63,8 @@ class RecordConfig:
         if self.episodes > MAX_EPISODES:
             raise DpkitError(f"--episodes {self.episodes} is more than one recording takes "
                              f"({MAX_EPISODES:,}); record in several runs (they append)")
+        check_seed(self.seed, "--seed")
+        check_workers(self.workers, "--workers")
         self.env.obs = tuple(self.obs)
         if self.vary:
             self.env.vary = tuple(self.vary)
