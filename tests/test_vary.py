@@ -76,11 +76,13 @@ def test_parse_sets_keys_later_items_win_and_bad_specs_are_one_line(tmp_path, ca
 
 # ------------------------------------------------------------------ default = today's task
 def test_default_env_is_bit_identical_to_the_plain_task():
-    cfg = PushCubeConfig(obs=("rgb", "seg", "wrist"), image_size=48)
+    # The golden values were taken with absolute EE targets (the default before issue 27).
+    cfg = PushCubeConfig(obs=("rgb", "seg", "wrist"), image_size=48, action_mode="ee_abs")
     obs = _golden_obs(cfg)
     assert obs["cube_pose"].tolist() == GOLDEN_CUBE_POSE and obs["ee_pos"].tolist() == GOLDEN_EE
     assert _sha(obs) == GOLDEN_SHA256
-    explicit = PushCubeConfig(obs=("rgb", "seg", "wrist"), image_size=48, vary=("none",), light_direction=None,
+    explicit = PushCubeConfig(obs=("rgb", "seg", "wrist"), image_size=48, action_mode="ee_abs", vary=("none",),
+                              light_direction=None,
                               light_intensity=1.0, distractor=False, cube_size=0.05,
                               cube_color=(0.85, 0.1, 0.1))
     assert _sha(_golden_obs(explicit)) == GOLDEN_SHA256

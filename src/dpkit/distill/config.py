@@ -56,7 +56,9 @@ class DistillConfig:
     # v_prediction + V2 by measurement (docs/distillation.md: the eps-teacher's weights read
     # as v are already right at low noise; 1-step success 60.2 % vs 39.6 % for sample + V1);
     # experiments/distill-progressive.yaml keeps the seed's sample + V1.
-    student_prediction: str = "v_prediction"  # sample | v_prediction
+    # auto: v_prediction for an epsilon teacher (above), sample for a sample teacher (its
+    # weights already predict x0, so the student starts where the teacher is), else the teacher's
+    student_prediction: str = "auto"  # auto | sample | v_prediction
     final_tanh: bool = False
     first_stage_factor: float = 2.0    # the first stage also re-parametrises the output: longer
     loss: str = "V2"
@@ -107,8 +109,8 @@ class DistillConfig:
                 raise DpkitError(f"{name} must be 0 or more, got {getattr(self, name)}")
         if not 0.0 <= self.cd_ema < 1.0:
             raise DpkitError("cd_ema must be in [0, 1)")
-        if self.student_prediction not in ("sample", "v_prediction"):
-            raise DpkitError("student_prediction must be sample or v_prediction")
+        if self.student_prediction not in ("auto", "sample", "v_prediction"):
+            raise DpkitError("student_prediction must be auto, sample or v_prediction")
         if self.chain:
             if len(self.chain) < 2:
                 raise DpkitError(f"chain needs the teacher's steps and a student's (e.g. [100, 50]), got {self.chain}")

@@ -138,6 +138,14 @@ def weighted_loss(student: DiffusionModel, out: torch.Tensor, z: torch.Tensor, t
         cfg.soft_weight * (((eps_hat - eps_target) / tau) ** 2).mean()
 
 
+def student_prediction(choice: str, teacher: str) -> str:
+    """The student's parametrisation: ``choice``, or for ``auto`` the one its teacher's
+    weights already fit (v for an epsilon teacher, docs/distillation.md; sample for sample)."""
+    if choice != "auto":
+        return choice
+    return "v_prediction" if teacher == "epsilon" else teacher
+
+
 def make_student(teacher: DiffusionModel, prediction_type: str, final_tanh: bool) -> DiffusionModel:
     cfg = copy.deepcopy(teacher.cfg)
     cfg.diffusion.prediction_type = prediction_type
@@ -152,7 +160,7 @@ def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: Dis
     """Run the chain (:func:`step_chain`); returns the final student and one record per stage.
     ``on_stage(student, steps, record)`` is called after every stage (to keep e.g. the
     2-step student of a chain that goes on to 1)."""
-    pt = cfg.student_prediction
+    pt = student_prediction(cfg.student_prediction, teacher.cfg.diffusion.prediction_type)
     student = make_student(teacher, pt, cfg.final_tanh)
     current = frozen_copy(teacher)
     records = []

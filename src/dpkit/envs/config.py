@@ -24,7 +24,9 @@ class PushCubeConfig:
     """
 
     obs: tuple[str, ...] = ("state",)
-    action_mode: str = "ee_abs"       # absolute EE target: far easier to learn than deltas (docs/policy.md)
+    # relative EE deltas: learned better than absolute targets, measured over 3 training seeds
+    # (docs/policy.md, "Defaults"); the absolute target is recorded beside them as 'ee_target'
+    action_mode: str = "ee_rel"
     control_hz: float = 20.0
     physics_hz: float = 240.0
     max_steps: int = 240

@@ -42,7 +42,9 @@ class DiffusionConfig:
     num_train_timesteps: int = 100
     beta_schedule: str = "squaredcos_cap_v2"
     clip_sample: bool = True
-    prediction_type: str = "epsilon"
+    # the network predicts the clean chunk x0: measured over 3 training seeds against epsilon
+    # (docs/policy.md, "Defaults")
+    prediction_type: str = "sample"
     # How the policy samples when a call does not say: a name of dpkit.policy.samplers and
     # the number of steps K. Distillation writes its student's here (and nowhere else).
     sampler: str = "ddim"
