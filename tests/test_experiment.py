@@ -141,6 +141,9 @@ def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
     assert code == 0, err
     assert "report:" in text and (out / "report" / "report.html").is_file()
     assert (out / "student" / "policy" / "policy.json").is_file()
+    figures = json.loads((out / "quickstart.json").read_text())
+    assert [p["name"] for p in figures["policies"]] == ["teacher-k10", "student"]
+    assert figures["total_s"] > 0 and set(figures["times_s"]) == {"record_s", "train_s", "distill_s", "eval_s"}
     summary = json.loads((out / "eval-student" / "summary.json").read_text())
     assert summary["policies"][0]["steps"] == 1
     # Issue 32: the report shows one video of the teacher (K=10) and one of the student.

@@ -111,6 +111,12 @@ def quickstart(cfg: QuickstartConfig) -> dict:
         print(f"  {s['name']:<12} success {100 * s['success_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}], "
               f"{s['latency_batch1_ms']['median'] if s['latency_batch1_ms'] else float('nan'):.1f} ms per chunk")
     print(f"report: {Path(rep['html']).resolve()}")
+    import json
+    result = {"times_s": times, "total_s": total, "report": str(rep["html"]),
+              "policies": [{k: s.get(k) for k in ("name", "steps", "episodes", "successes", "success_rate", "ci95",
+                                                  "latency_batch1_ms", "train_seconds")}
+                           for s in (teacher_eval["policies"][0], student_eval["policies"][0])]}
+    (out / "quickstart.json").write_text(json.dumps(result, indent=1))     # the figures of this run, for citing
     return {"report": rep["html"], "times": times}
 
 
