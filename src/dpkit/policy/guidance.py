@@ -36,11 +36,12 @@ import torch
 class Guide:
     """Targets (B, T, A) in normalised action units and weights (B, T) in [0, 1]."""
 
-    def __init__(self, targets: torch.Tensor, weights: torch.Tensor):
+    def __init__(self, targets: torch.Tensor, weights: torch.Tensor, soft_finish: bool = False):
         w = weights.to(torch.float32).clamp(0.0, 1.0)
         self.weights = w.unsqueeze(-1)
         self.targets = torch.nan_to_num(targets.to(torch.float32))
         self.noise: torch.Tensor | None = None
+        self.soft_finish = soft_finish
 
     def apply(self, model, x: torch.Tensor, t) -> torch.Tensor:
         """The sample at timestep ``t`` (int or 0-d tensor) pulled toward the noised targets."""
@@ -51,7 +52,10 @@ class Guide:
         return x + self.weights * (known - x)
 
     def finish(self, x0: torch.Tensor) -> torch.Tensor:
-        return x0 + self.weights * (self.targets - x0)
+        """The finished chunk: committed positions (weight 1) set to their targets; the soft
+        ones are left to the network (``soft_finish``: blended as well)."""
+        w = self.weights if self.soft_finish else (self.weights >= 1.0).to(x0.dtype)
+        return x0 + w * (self.targets - x0)
 
 
 def apply(guide: Guide | None, model, x: torch.Tensor, t) -> torch.Tensor:
