@@ -13,10 +13,10 @@ steps:
   - record: {name: demos, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   - train: {name: absolute, data: demos, preset: "${preset}", obs: [state], seed: 0,
-            policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target, unet: {down_dims: "${unet_dims}"}},
             train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: relative, data: demos, preset: "${preset}", obs: [state], seed: 0,
-            policy: {action_key: action, unet: {down_dims: "${unet_dims}"}},
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action, unet: {down_dims: "${unet_dims}"}},
             train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: k10, checkpoints: [absolute, relative], steps: [10], names: [absolute-K10, relative-K10],
            episodes: "${episodes}", workers: "${workers}"}

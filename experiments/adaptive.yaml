@@ -11,14 +11,14 @@ sizes:
   full:  {unet_dims: [256, 512, 1024], demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000,
           workers: 8, pd_steps: 0, gap: [0.28, 0.40, 0.12, 0.30]}
 steps:
-  - record: {name: smooth, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
+  - record: {name: smooth, env: {action_mode: ee_abs}, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
   - train:
       name: teacher
       data: smooth
       preset: "${preset}"
       obs: [state]
       seed: 0
-      policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
+      policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
       train: {steps: "${train_steps}", lr: "${lr}"}
   - distill: {name: student, teacher: teacher, config: distill-progressive-v.yaml, steps_per_stage: "${pd_steps}"}
   # the thinned store: every demonstration whose cube starts in the gap is dropped
@@ -29,7 +29,7 @@ steps:
       preset: "${preset}"
       obs: [state]
       seed: 0
-      policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
+      policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
       train: {steps: "${train_steps}", lr: "${lr}"}
   # coverage: K from 2 to 10 by the distance to the demonstrated states (mean ~5 evaluations)
   - adapt: {name: cov, policy: teacher, adaptive: {source: coverage, base_steps: 2, max_steps: 10}}

@@ -19,15 +19,15 @@ steps:
   - record: {name: plain, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   - train: {name: rgb, data: plain, preset: "${preset}", obs: [rgb], seed: 0,
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - train: {name: seg, data: plain, preset: "${preset}", obs: [seg], seed: 0,
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - record: {name: varied, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}, vary: [colour-shift, lighting]}
   - train: {name: rgb-varied, data: varied, preset: "${preset}", obs: [rgb], seed: 0,
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - train: {name: seg-varied, data: varied, preset: "${preset}", obs: [seg], seed: 0,
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - eval: {name: eval-plain, checkpoints: [rgb, seg, rgb-varied, seg-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-colour, checkpoints: [rgb, seg, rgb-varied, seg-varied], steps: [10], seed: 1,

@@ -22,9 +22,9 @@ steps:
   - record: {name: plain, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   - train: {name: rgb, data: plain, preset: "${preset}", obs: [rgb], seeds: "${seeds}",
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - train: {name: seg, data: plain, preset: "${preset}", obs: [seg], seeds: "${seeds}",
-            policy: {action_key: action}, train: {steps: "${train_steps}", threads: 2}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", threads: 2}}
   - eval: {name: eval-plain, checkpoints: [rgb, seg], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-lighting, checkpoints: [rgb, seg], steps: [10], seed: 1,

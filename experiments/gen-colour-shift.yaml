@@ -10,17 +10,17 @@ sizes:
   small: {demos: 199, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 200, workers: 2, seeds: [0, 1, 2]}
   full:  {demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8, seeds: [0, 1, 2]}
 steps:
-  - record: {name: plain, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}"}
-  - record: {name: varied, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}",
+  - record: {name: plain, env: {action_mode: ee_abs}, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}"}
+  - record: {name: varied, env: {action_mode: ee_abs}, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}",
              vary: [colour-shift, lighting]}
   - train: {name: rgb-plain, data: plain, preset: "${preset}", obs: [rgb], seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: seg-plain, data: plain, preset: "${preset}", obs: [seg], seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: rgb-varied, data: varied, preset: "${preset}", obs: [rgb], seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: seg-varied, data: varied, preset: "${preset}", obs: [seg], seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: eval-plain, checkpoints: [rgb-plain, seg-plain, rgb-varied, seg-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-colour, checkpoints: [rgb-plain, seg-plain, rgb-varied, seg-varied], steps: [10], seed: 1,

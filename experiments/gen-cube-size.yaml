@@ -23,11 +23,11 @@ steps:
   - record: {name: demos-varied, expert: smooth, episodes: "${demos}", obs: "${record_obs}", seed: 0,
              workers: "${workers}", env: {action_mode: ee_rel}, vary: [cube-size]}
   - train: {name: absolute, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: relative, data: demos, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: action}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: absolute-varied, data: demos-varied, preset: "${preset}", obs: "${obs}", seeds: "${seeds}",
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: eval-5cm, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: eval-smaller, checkpoints: [absolute, relative, absolute-varied], steps: [10], seed: 1,

@@ -7,11 +7,11 @@ sizes:
   small: {demos: 199, preset: tiny, train_steps: 5000, lr: 5.0e-4, episodes: 200, workers: 2}
   full:  {demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8}
 steps:
-  - record: {name: smooth, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}"}
+  - record: {name: smooth, env: {action_mode: ee_abs}, expert: smooth, episodes: "${demos}", obs: [state, rgb, seg], seed: 0, workers: "${workers}"}
   - train: {name: rgb, data: smooth, preset: "${preset}", obs: [rgb], seed: 0,
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - train: {name: seg, data: smooth, preset: "${preset}", obs: [seg], seed: 0,
-            policy: {action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - eval: {name: k10, checkpoints: [rgb, seg], steps: [10], names: [RGB-K10, segmentation-K10],
            episodes: "${episodes}", workers: "${workers}"}
   - report: {name: report, results: [k10], title: "Table 5.1: RGB vs segmentation images (K = 10)"}

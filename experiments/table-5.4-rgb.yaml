@@ -22,7 +22,7 @@ steps:
   - record: {name: smooth-rgb, expert: smooth, episodes: "${demos}", obs: [state, rgb], seed: 0, workers: "${workers}",
              env: {action_mode: ee_rel}}
   - train: {name: teacher, data: smooth-rgb, preset: "${preset}", obs: [rgb], seed: 0,
-            policy: {action_key: action}, train: {steps: "${train_steps}"}}
+            policy: {diffusion: {prediction_type: epsilon}, action_key: action}, train: {steps: "${train_steps}"}}
   - distill: {name: dest3-v, teacher: teacher, config: distill-progressive-v.yaml, steps_per_stage: "${pd_steps}"}
   - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, steps_per_stage: "${pd_steps}"}
   - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, steps_per_stage: "${cd_steps}"}

@@ -20,14 +20,14 @@ sizes:
   full:  {unet_dims: [256, 512, 1024], demos: 199, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
           pd_steps: 0, cd_steps: 0, epochs_scale: 1.0}
 steps:
-  - record: {name: smooth, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
+  - record: {name: smooth, env: {action_mode: ee_abs}, expert: smooth, episodes: "${demos}", seed: 0, workers: "${workers}"}
   - train:
       name: teacher
       data: smooth
       preset: "${preset}"
       obs: [state]
       seed: 0
-      policy: {action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
+      policy: {diffusion: {prediction_type: epsilon}, action_key: ee_target, unet: {down_dims: "${unet_dims}"}}
       train: {steps: "${train_steps}", lr: "${lr}"}
   - distill: {name: dest3-pd, teacher: teacher, config: distill-progressive.yaml, steps_per_stage: "${pd_steps}"}
   - distill: {name: consistency, teacher: teacher, config: distill-consistency.yaml, steps_per_stage: "${cd_steps}"}

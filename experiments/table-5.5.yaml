@@ -13,7 +13,7 @@ steps:
   - record: {name: demos, variant: time-critical, expert: fast, episodes: "${demos}", seed: 0,
              workers: "${workers}"}
   - train: {name: teacher, data: demos, preset: "${preset}", obs: [state], seed: 0,
-            policy: {unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}", lr: "${lr}"}}
+            policy: {diffusion: {prediction_type: epsilon}, unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}", lr: "${lr}"}}
   - distill: {name: dest3, teacher: teacher, config: distill-progressive.yaml, loss: V4,
               hard_weight: 0.2, soft_weight: 0.8, epochs_scale: "${epochs_scale}"}
   - eval: {name: tc, checkpoints: ["teacher@1", dest3, dest3/steps-2],
