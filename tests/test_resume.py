@@ -21,7 +21,7 @@ import pytest
 
 from conftest import SMALL_POLICY
 
-STEPS, EVERY = 24, 6
+STEPS, EVERY = 60, 6          # long enough that the kill lands before the last checkpoint on a fast machine
 # state + one camera, 32x32 images randomly cropped to 28 (SMALL_POLICY), 2 threads
 IMAGE = ["--obs", "state,rgb", "--train.batch_size", "8", "--train.steps", str(STEPS),
          "--train.ckpt_every", str(EVERY), "--train.val_every", "1000", "--train.threads", "2", *SMALL_POLICY]
@@ -66,7 +66,7 @@ def test_image_policy_resumed_after_sigkill_is_bit_identical(rgb_store, tmp_path
     _train("--out", full, *args)
 
     # Kill at a random step past the first checkpoint (a fixed seed: the same draw every run).
-    wait_s = float(np.random.default_rng(5).uniform(0.0, 1.5))
+    wait_s = float(np.random.default_rng(5).uniform(0.0, 0.3))
     run = tmp_path / "killed"
     proc = _train("--out", run, *args, popen=True)
     try:

@@ -42,7 +42,8 @@ def make_checkpoint(path, obs=("state",), image_size=32):
                                                "feature_dim": 8, "group_size": 8},
                                    "diffusion": {"inference_steps": 2}})
     torch.manual_seed(0)
-    env = to_dict(PushCubeConfig(image_size=image_size, obs=["state"] + [o for o in obs if o != "state"]))
+    env = to_dict(PushCubeConfig(image_size=image_size, obs=["state"] + [o for o in obs if o != "state"],
+                                 action_mode="ee_abs"))
     policy = DiffusionPolicy.build(cfg, 6, 2, Normalizer(STATS), {"env_config": env, "action_mode": "ee_abs"})
     return policy.save(path)
 
