@@ -114,6 +114,7 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
         assert code == 0, err
         pol = json.loads((tmp_path / mode / "summary.json").read_text())["policies"][0]
         assert pol["execution"] == mode
+        assert pol["sim_latency_ms"]["mean"] > 0               # every call charged by the profile
         held[mode] = pol["held_s"]
     assert held["async"] < held["sync"] and held["rtc"] < held["sync"]
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "1", "--execution", "later",

@@ -108,6 +108,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                       "batch": [c.get("batch", 1) for c in tr["calls"]],
                       "crashed": False, "start": tr["start"], "end": cube[-1].tolist(),
                       "held_s": float(tr.get("held_s", 0.0))}
+            if cfg.latency != "none":           # what each call cost the simulated clock
+                result["sim_latencies_ms"] = [1000 * c.get("sim_latency_s", 0.0) for c in tr["calls"]]
             extra = [{k: c[k] for k in ("steps", "criticality", "speed") if k in c} for c in tr["calls"]]
             if any(extra):
                 result["call_log"] = extra

@@ -72,6 +72,9 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
                 "latency_profile": getattr(env_cfg, "latency_profile", None), "max_steps": env_cfg.max_steps},
         "execution": cfg.execution,
         "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
+        # simulated seconds per call (time-critical runs; none when calls cost the clock nothing)
+        "sim_latency_ms": (latency_summary(np.asarray([x for r in ran for x in r.get("sim_latencies_ms", [])]) / 1000.0)
+                           if any(r.get("sim_latencies_ms") for r in ran) else None),
         "workers": cfg.workers, "group": cfg.group,
         "vary": list(cfg.vary),
         "train_vary": list((meta.get("env_config") or {}).get("vary") or []),
