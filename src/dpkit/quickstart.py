@@ -8,6 +8,7 @@ with those videos. Every stage writes its usual outputs under ``--out``.
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -111,7 +112,6 @@ def quickstart(cfg: QuickstartConfig) -> dict:
         print(f"  {s['name']:<12} success {100 * s['success_rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}], "
               f"{s['latency_batch1_ms']['median'] if s['latency_batch1_ms'] else float('nan'):.1f} ms per chunk")
     print(f"report: {Path(rep['html']).resolve()}")
-    import json
     result = {"times_s": times, "total_s": total, "report": str(rep["html"]),
               "policies": [{k: s.get(k) for k in ("name", "steps", "episodes", "successes", "success_rate", "ci95",
                                                   "latency_batch1_ms", "train_seconds")}
@@ -121,7 +121,6 @@ def quickstart(cfg: QuickstartConfig) -> dict:
 
 
 def _steps(run: Path) -> int:
-    import json
     try:
         return int(json.loads((run / "policy" / "policy.json").read_text()).get("step", 0))
     except (OSError, ValueError):

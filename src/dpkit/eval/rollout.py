@@ -63,16 +63,16 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
     while active:
         batch = _stack([obs[i] for i in active])
         actions = policy.act(batch, active=active, steps=steps, latency=charge_of)
-        charged: dict[int, float] = {}
+        called: set[int] = set()          # envs a call served at this step
         for call in policy.last_calls:
             for i, row in zip(call["envs"], call["rows"]):
                 tracks[i]["calls"].append({"latency_s": call["latency_s"], "batch": call["batch"], **row})
-                charged[i] = call["latency_s"]
+                called.add(i)
         finished = []
         for row, i in enumerate(active):
             env = envs[i]
             done_early = False
-            if i in charged:
+            if i in called:
                 speed = tracks[i]["calls"][-1].get("speed")
                 if speed is not None:
                     env.speed_scale = float(speed)

@@ -15,17 +15,17 @@ to the same level with the call's own initial noise z,
     x_t <- x_t + w * (sqrt(abar_t) * target + sqrt(1 - abar_t) * z - x_t),
 
 so the network denoises a sample whose prefix already agrees with the committed
-actions and continues it; the finished chunk is blended once more,
-x_0 <- x_0 + w * (target - x_0). It costs no network evaluation and works with every
-sampler (the sampler calls :meth:`Guide.apply` before each evaluation and
-:meth:`Guide.finish` at the end).
+actions and continues it; in the finished chunk only the committed positions (w = 1)
+are set to their targets, the soft ones stay as the network made them (blending them
+as well, ``soft_finish``, made the teacher follow its stale plan: docs/realtime.md).
+It costs no network evaluation and works with every sampler (the sampler calls
+:meth:`Guide.apply` before each evaluation and :meth:`Guide.finish` at the end).
 
 A **1-step student** evaluates the network once, from pure noise (abar_T ~ 0), so
-the replacement changes nothing it sees: for it RTC is the final blend only. The seam
-between the committed actions and the new ones is smoothed over the overlap, but
-the rest of the chunk is not re-planned to fit the prefix (that would need gradient
-guidance through the network, i.e. backward passes: not done here). A 2-step student
-sees the pulled sample at its second evaluation.
+the replacement changes nothing it sees, and its committed positions are replaced by
+the queued actions anyway: for it RTC is asynchronous execution, exactly. Steering it
+would need gradient guidance through the network (backward passes: not done here). A
+2-step student sees the pulled sample at its second evaluation.
 """
 
 from __future__ import annotations
