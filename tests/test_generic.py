@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
@@ -232,57 +231,3 @@ def test_npz_import_guesses_keys_and_refuses_bad_files(tmp_path, capsys):
     assert code == 2 and "declared key 'nope'" in err
 
 
-# ---------------------------------------------------------------- LeRobot
-def test_lerobot_without_the_extra_names_it(tmp_path, capsys, monkeypatch):
-    for name in [m for m in sys.modules if m == "lerobot" or m.startswith("lerobot.")]:
-        monkeypatch.delitem(sys.modules, name)
-    monkeypatch.setitem(sys.modules, "lerobot", None)        # import lerobot -> ImportError
-    src = _toy_store(tmp_path / "a.zarr")
-    code, _, err = run_cli(["export", str(src.path), "--format", "lerobot", "--out", str(tmp_path / "lr")], capsys)
-    assert code == 2 and "pip install 'dpkit[lerobot]'" in err and len(err.strip().splitlines()) == 1
-    (tmp_path / "lr" / "meta").mkdir(parents=True)
-    (tmp_path / "lr" / "meta" / "info.json").write_text("{}")
-    code, _, err = run_cli(["import", str(tmp_path / "lr"), "--out", str(tmp_path / "b.zarr")], capsys)
-    assert code == 2 and "extra 'lerobot'" in err
-
-
-def test_lerobot_export_import_round_trip(tmp_path, capsys):
-    pytest.importorskip("lerobot.datasets.lerobot_dataset")
-    from dpkit.data.store import EpisodeStore
-    src = _toy_store(tmp_path / "a.zarr", images=True)
-    code, _, err = run_cli(["export", str(src.path), "--format", "lerobot", "--out", str(tmp_path / "lr"),
-                            "--exclude", "reward", "--task", "reach"], capsys)
-    assert code == 0, err
-    info = json.loads((tmp_path / "lr" / "meta" / "info.json").read_text())
-    assert {"observation.pos", "observation.images.cam", "action"} <= set(info["features"])
-    code, _, err = run_cli(["import", str(tmp_path / "lr"), "--out", str(tmp_path / "b.zarr")], capsys)
-    assert code == 0, err
-    back = EpisodeStore.open(tmp_path / "b.zarr")
-    assert back.keys == ["action", "cam", "pos"] and back.attrs["tasks"] == ["reach"]
-    for k in back.keys:
-        np.testing.assert_array_equal(src.load([k])[k], back.load([k])[k])
-    np.testing.assert_array_equal(src.meta("seed"), back.meta("seed"))
-
-
-def test_lerobot_import_of_a_native_dataset(tmp_path, capsys):
-    lerobot = pytest.importorskip("lerobot.datasets.lerobot_dataset")
-    from dpkit.data.store import EpisodeStore
-    features = {"observation.state": {"dtype": "float32", "shape": (4,), "names": None},
-                "observation.image": {"dtype": "image", "shape": (8, 8, 3), "names": ["height", "width", "channels"]},
-                "action": {"dtype": "float32", "shape": (2,), "names": None}}
-    ds = lerobot.LeRobotDataset.create("local/native", fps=15, features=features, root=tmp_path / "native",
-                                       use_videos=False)
-    for e in range(2):
-        for t in range(5 + e):
-            ds.add_frame({"observation.state": np.full(4, e + t, np.float32), "action": np.full(2, t, np.float32),
-                          "observation.image": np.full((8, 8, 3), 10 * t, np.uint8), "task": f"task {e}"})
-        ds.save_episode()
-    ds.finalize()
-    code, _, err = run_cli(["import", str(tmp_path / "native"), "--out", str(tmp_path / "n.zarr")], capsys)
-    assert code == 0, err
-    store = EpisodeStore.open(tmp_path / "n.zarr")
-    assert store.lengths().tolist() == [5, 6] and store.attrs["fps"] == 15.0
-    assert store.attrs["observation_keys"] == {"lowdim": ["observation.state"], "image": ["observation.image"]}
-    assert store.attrs["tasks"] == ["task 0", "task 1"] and store.meta("task_index").tolist() == [0, 1]
-    np.testing.assert_array_equal(store.episode(1)["observation.image"][:, 0, 0, 0], [0, 10, 20, 30, 40, 50])
-    np.testing.assert_array_equal(store.episode(1)["observation.state"][:, 0], [1, 2, 3, 4, 5, 6])

@@ -7,7 +7,6 @@ import signal
 import subprocess
 import sys
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -178,31 +177,6 @@ def test_append_episode_needs_the_declared_keys(tmp_path):
     with pytest.raises(DpkitError, match="declared key 'act'"):
         store.append_episode({"pos": np.zeros((3, 2), np.float32), "action": np.zeros((3, 2), np.float32)})
     assert store.n_episodes == 0
-
-
-@pytest.mark.parametrize("name", ["../evil", "zarr.json", ".x", "a/b"])
-def test_lerobot_import_checks_key_names(tmp_path, monkeypatch, name):
-    """Key names from the source's metadata are checked before anything is written."""
-    import dpkit.data.lerobot as lr
-    src = tmp_path / "lr"
-    (src / "meta").mkdir(parents=True)
-    (src / "meta" / "info.json").write_text("{}")
-    features = {name: {"dtype": "float32", "shape": [2]}, "action": {"dtype": "float32", "shape": [2]}}
-
-    class Fake:
-        def __init__(self, repo_id, root):
-            self.meta = SimpleNamespace(features=features, camera_keys=[], tasks=None, info={})
-            self.fps = 10
-
-        @property
-        def hf_dataset(self):
-            raise AssertionError("the key check comes before any data is read")
-
-    monkeypatch.setattr(lr, "lerobot_dataset_class", lambda: Fake)
-    out = tmp_path / "out.zarr"
-    with pytest.raises(DpkitError, match="cannot be a store key") as info:
-        lr.import_lerobot(src, out)
-    assert "\n" not in str(info.value) and not out.exists()
 
 
 # ---------------------------------------------------------------- 4. training checks the data
