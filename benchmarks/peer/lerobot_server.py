@@ -1,0 +1,105 @@
+"""Serve a LeRobot DiffusionPolicy checkpoint to ``dpkit eval --remote`` (run in LeRobot's venv).
+
+    PYTHONPATH=src /work/lerobot-venv/bin/python benchmarks/peer/lerobot_server.py \
+        RUN/checkpoints/last/pretrained_model --dataset DATASET_DIR --port 5561 [--steps 10] [--threads 2]
+
+The adapter is dpkit's ``dpkit.serve.adapter`` (numpy + pyzmq; dpkit's ``src`` on PYTHONPATH):
+this file only maps the protocol's observations to LeRobot's batch and back. A request's
+``ee_pos`` (B, 2, 2) becomes ``observation.state``, its ``cube_pose`` (B, 2, 3) becomes
+``observation.environment_state`` = (x, y, sin 4 yaw, cos 4 yaw), as in the dataset
+(benchmarks/peer/export_store.py). LeRobot's own pre-processor normalises them and its
+post-processor un-normalises the actions; the sampling is LeRobot's
+``conditional_sample`` over the whole horizon (so the reply has all 16 actions) with DDIM at
+the request's number of steps (default ``--steps``), the noise drawn per row from the
+request's generators.
+"""
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ["HF_HUB_OFFLINE"] = "1"
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
+
+import torch  # noqa: E402
+from diffusers import DDIMScheduler  # noqa: E402
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy  # noqa: E402
+from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
+
+from dpkit.serve.adapter import description, serve_policy  # noqa: E402
+
+
+class LeRobotDiffusion:
+    """A LeRobot DiffusionPolicy behind the adapter's policy interface."""
+
+    obs_keys = ("ee_pos", "cube_pose")
+    image_keys = ()
+
+    def __init__(self, path: Path, steps: int):
+        self.policy = DiffusionPolicy.from_pretrained(str(path))
+        self.policy.eval()
+        self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=str(path))
+        c = self.policy.config
+        self.n_obs_steps, self.horizon, self.n_action_steps = c.n_obs_steps, c.horizon, c.n_action_steps
+        self.action_dim = c.action_feature.shape[0]
+        self.default_steps = int(steps)
+        # DDIM over the trained DDPM schedule (LeRobot's own DDIM option uses the same arguments)
+        self.policy.diffusion.noise_scheduler = DDIMScheduler(
+            num_train_timesteps=c.num_train_timesteps, beta_start=c.beta_start, beta_end=c.beta_end,
+            beta_schedule=c.beta_schedule, clip_sample=c.clip_sample, clip_sample_range=c.clip_sample_range,
+            prediction_type=c.prediction_type)
+        self.last_info = {}
+
+    @torch.no_grad()
+    def predict_chunk(self, obs, steps=None, generators=None):
+        k = int(steps or self.default_steps)
+        pose = np.asarray(obs["cube_pose"], np.float32)
+        yaw = 4.0 * pose[..., 2:3]
+        env = np.concatenate([pose[..., :2], np.sin(yaw), np.cos(yaw)], axis=-1)
+        batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
+                 "observation.environment_state": torch.from_numpy(env.astype(np.float32))}
+        batch = self.pre(batch)
+        d = self.policy.diffusion
+        d.num_inference_steps = k
+        b = batch["observation.state"].shape[0]
+        noise = None
+        if generators is not None:
+            noise = torch.stack([torch.randn((self.horizon, self.action_dim), generator=g) for g in generators])
+        actions = d.conditional_sample(b, global_cond=d._prepare_global_conditioning(batch), noise=noise)
+        actions = self.post(actions)
+        self.last_info = {"steps": k, "nfe": k}
+        return actions.numpy().astype(np.float32)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("--dataset", type=Path, required=True, help="the LeRobot dataset it was trained on")
+    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--port", type=int, default=5561)
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=0)
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    peer = json.loads((args.dataset / "meta" / "peer.json").read_text())
+    policy = LeRobotDiffusion(args.checkpoint, args.steps)
+    weights = args.checkpoint / "model.safetensors"
+    fp = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] + f"-ddim{args.steps}"
+    desc = description(policy, peer["meta"], obs_shapes={"ee_pos": [2], "cube_pose": [3]},
+                       name=f"lerobot:{args.checkpoint}", fingerprint=fp, kind="lerobot-diffusion",
+                       sampler="ddim")
+    t = time.perf_counter()
+    policy.predict_chunk({"ee_pos": np.zeros((1, 2, 2), np.float32), "cube_pose": np.zeros((1, 2, 3), np.float32)})
+    print(f"warm-up call {1000 * (time.perf_counter() - t):.1f} ms", flush=True)
+    serve_policy(policy, desc, args.host, args.port, announce=lambda line: print(line, flush=True))
+
+
+if __name__ == "__main__":
+    main()

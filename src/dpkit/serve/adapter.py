@@ -1,0 +1,273 @@
+"""Serve any policy over dpkit's policy-server protocol (docs/policy-server.md), from any Python.
+
+``dpkit serve`` uses this for dpkit checkpoints; another framework uses it to let ``dpkit eval
+--remote`` evaluate its own policy (benchmarks/peer/lerobot_server.py does it for LeRobot). This
+module needs only numpy, pyzmq and PyYAML: put dpkit's ``src/`` on ``PYTHONPATH`` (or ``pip
+install --no-deps dpkit``) in the other venv. torch is optional: where it is installed, each
+row's noise comes as a ``torch.Generator`` (and generator states can travel, so remote ==
+in-process); without it, as a ``numpy.random.Generator`` seeded by the request's ``seeds``.
+
+A policy here is any object with
+
+- ``n_obs_steps``, ``horizon``, ``n_action_steps``, ``action_dim``, ``default_steps`` (ints),
+  ``obs_keys`` and ``image_keys`` (sequences of observation names), and
+- ``predict_chunk(obs, steps=None, generators=None) -> array (B, horizon, action_dim)``:
+  ``obs[key]`` is (B, n_obs_steps, D) for a low-dim key, (B, n_obs_steps, H, W, 3) uint8 for a
+  camera; ``generators`` is None or one generator per row; the actions are in the env's units.
+  An optional ``last_info`` dict is sent back as the reply's ``info``.
+
+and a description: :func:`description` builds one (what the hello reply tells the evaluator).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from dpkit import __version__
+from dpkit.config import DpkitError
+from dpkit.serve.protocol import (DEFAULT_PORT, DTYPES, MAX_BATCH, MAX_BYTES, MAX_STEPS, PROTOCOL, ProtocolError,
+                                  decode, encode, error_reply)
+
+LOWDIM_DTYPES = ("float32", "float64", "int32", "int64")
+KNOWN_TYPES = ("hello", "predict", "ping")
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        return None
+    return torch
+
+
+def _state_bytes() -> int:
+    torch = _torch()
+    return int(torch.Generator().get_state().numel()) if torch is not None else 0
+
+
+def _generator(seed: int):
+    torch = _torch()
+    if torch is None:
+        return np.random.default_rng(int(seed) % (2 ** 63))
+    return torch.Generator().manual_seed(int(seed) % (2 ** 63))
+
+
+def description(policy, meta: dict, obs_shapes: dict | None = None, name: str = "", fingerprint: str = "",
+                kind: str = "", sampler: str | None = None) -> dict:
+    """The ``policy`` object of a hello reply for any policy (see the module's docstring).
+
+    ``meta`` is what ``dpkit eval`` builds its env from: for the push-cube task at least
+    ``env_config`` (the store's), ``action_mode`` and ``policy_config: {"obs": [groups]}``;
+    ``fingerprint`` is what evaluation resume keys on (change it when the weights change)."""
+    kind = kind or meta.get("kind", "external")
+    meta = {**meta, "kind": kind}
+    return {"n_obs_steps": int(policy.n_obs_steps), "horizon": int(policy.horizon),
+            "n_action_steps": int(policy.n_action_steps), "action_dim": int(policy.action_dim),
+            "default_steps": int(policy.default_steps), "obs_keys": list(policy.obs_keys),
+            "image_keys": list(policy.image_keys), "obs_shapes": dict(obs_shapes or {}),
+            "kind": kind, "sampler": sampler,
+            "checkpoint": name, "checkpoint_fingerprint": fingerprint, "checkpoint_mb": None, "meta": meta}
+
+
+class PolicyServer:
+    """A policy on a ROUTER socket at ``tcp://host:port`` (port 0: a free one, see
+    ``address``). ``serve_forever`` answers requests until ``stop`` is set (or Ctrl-C)."""
+
+    def __init__(self, policy, description: dict, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES):
+        import zmq
+        self.policy = policy
+        self.description = description
+        self.max_batch = int(max_batch)
+        self.max_bytes = int(max_bytes)
+        self.state_bytes = _state_bytes()
+        self.requests = 0
+        self.errors = 0
+        self._ctx = zmq.Context()
+        self.sock = self._ctx.socket(zmq.ROUTER)
+        self.sock.setsockopt(zmq.LINGER, 0)
+        # A frame above the limit is not even read: ZeroMQ drops that peer's connection (no
+        # reply); frames within it that add up to more get a too_large error reply.
+        self.sock.setsockopt(zmq.MAXMSGSIZE, self.max_bytes)
+        self.sock.setsockopt(zmq.SNDTIMEO, 1000)
+        try:
+            self.sock.bind(f"tcp://{host}:{int(port) if port else '*'}")
+        except zmq.ZMQError as exc:
+            self.close()
+            raise DpkitError(f"cannot serve on tcp://{host}:{port}: {exc}") from None
+        self.address = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.port = int(self.address.rsplit(":", 1)[1])
+
+    # ------------------------------------------------------------ the loop
+    def serve_forever(self, stop: threading.Event | None = None, poll_ms: int = 100) -> None:
+        import zmq
+        poller = zmq.Poller()
+        poller.register(self.sock, zmq.POLLIN)
+        while stop is None or not stop.is_set():
+            if not poller.poll(poll_ms):
+                continue
+            try:
+                frames = self.sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                continue
+            reply = self.handle(frames)
+            if reply is None:
+                continue
+            try:
+                self.sock.send_multipart(reply)
+            except zmq.ZMQError:        # the peer is gone or not reading: its reply is dropped
+                pass
+
+    def close(self) -> None:
+        self.sock.close(linger=0)
+        self._ctx.term()
+
+    # ------------------------------------------------------------ one request
+    def handle(self, frames: list[bytes]) -> list[bytes] | None:
+        """The reply frames (routing envelope first) to a request's frames as the ROUTER
+        socket gives them: [peer id, (empty delimiter of a REQ peer), header, buffers...]."""
+        if len(frames) < 2:
+            return None                 # nothing to answer
+        cut = 2 if len(frames[1]) == 0 else 1
+        return frames[:cut] + self.reply(frames[cut:])
+
+    def reply(self, body: list[bytes]) -> list[bytes]:
+        """The reply to one request (header and buffers); never raises. A request's
+        ``id`` (any JSON value) comes back in its reply, an error reply too."""
+        self.requests += 1
+        header: dict = {}
+        try:
+            size = sum(len(f) for f in body)
+            if size > self.max_bytes:
+                raise ProtocolError("too_large", f"message of {size} bytes is above the limit of {self.max_bytes}")
+            header, arrays = decode(body)
+            version = header.get("protocol")
+            if version != PROTOCOL:
+                raise ProtocolError("protocol", f"protocol version {version!r} is not served here (this server "
+                                                f"speaks {PROTOCOL}, dpkit {__version__})")
+            kind = header.get("type")
+            if kind == "hello":
+                out, out_arrays = self._hello(), {}
+            elif kind == "ping":
+                out, out_arrays = {"type": "pong"}, {}
+            elif kind == "predict":
+                out, out_arrays = self._predict(header, arrays)
+            else:
+                raise ProtocolError("unknown_type", f"unknown message type {kind!r} (known: {', '.join(KNOWN_TYPES)})")
+            out.update(ok=True, protocol=PROTOCOL)
+            if "id" in header:
+                out["id"] = header["id"]
+            return encode(out, out_arrays)
+        except ProtocolError as exc:
+            code, text = exc.code, str(exc)
+        except Exception as exc:  # noqa: BLE001 - a bug must not end the server: one line to the client
+            code, text = "internal", f"{type(exc).__name__}: {exc}"
+        self.errors += 1
+        return error_reply(code, text, header.get("id") if isinstance(header, dict) else None)
+
+    def _hello(self) -> dict:
+        return {"type": "hello", "dpkit": __version__, "policy": self.description,
+                "rng_state_bytes": self.state_bytes,
+                "limits": {"max_batch": self.max_batch, "max_bytes": self.max_bytes, "max_steps": MAX_STEPS}}
+
+    def _observations(self, arrays: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], int]:
+        """The policy's inputs of a request, checked: (obs batch, batch size)."""
+        policy, shapes = self.policy, self.description.get("obs_shapes") or {}
+        unknown = [k for k in arrays if k != "rng_state" and not k.startswith("obs.")]
+        if unknown:
+            raise ProtocolError("bad_request", f"unknown array '{unknown[0]}' (a predict request sends obs.KEY "
+                                               f"and rng_state)")
+        obs, batch = {}, None
+        for key in policy.obs_keys:
+            a = arrays.get(f"obs.{key}")
+            if a is None:
+                raise ProtocolError("bad_request", f"observation '{key}' is missing (the policy takes "
+                                                   f"{', '.join(policy.obs_keys)})")
+            image = key in policy.image_keys
+            want = shapes.get(key)
+            rank = 5 if image else 3
+            allowed = ("uint8",) if image else LOWDIM_DTYPES
+            dtype = next((d for d in allowed if a.dtype == DTYPES[d]), None)
+            if dtype is None:
+                raise ProtocolError("bad_request", f"observation '{key}' has dtype {a.dtype} (takes "
+                                                   f"{' or '.join(allowed)})")
+            tail = "B, n_obs_steps, " + (", ".join(map(str, want)) if want else ("H, W, 3" if image else "D"))
+            if (a.ndim != rank or a.shape[1] != policy.n_obs_steps or (want and list(a.shape[2:]) != want)
+                    or (image and a.shape[-1] != 3)):
+                raise ProtocolError("bad_request", f"observation '{key}' has shape {list(a.shape)}, the policy "
+                                                   f"takes ({tail}) with n_obs_steps {policy.n_obs_steps}")
+            if batch is None:
+                batch = a.shape[0]
+            elif a.shape[0] != batch:
+                raise ProtocolError("bad_request", f"observation '{key}' has {a.shape[0]} rows, the others {batch}")
+            obs[key] = a
+        if not batch:
+            raise ProtocolError("bad_request", "a predict request needs at least one row")
+        if batch > self.max_batch:
+            raise ProtocolError("too_large", f"batch of {batch} rows is above the limit of {self.max_batch}")
+        return obs, batch
+
+    def _generators(self, header: dict, arrays: dict[str, np.ndarray], batch: int):
+        """One generator per row from the request's ``seeds`` or ``rng_state``; None
+        when it sends neither (the noise is then not reproducible)."""
+        seeds, state = header.get("seeds"), arrays.get("rng_state")
+        if seeds is not None and state is not None:
+            raise ProtocolError("bad_request", "send either seeds or rng_state, not both")
+        if seeds is not None:
+            if (not isinstance(seeds, list) or len(seeds) != batch
+                    or any(not isinstance(s, int) or isinstance(s, bool) for s in seeds)):
+                raise ProtocolError("bad_request", f"seeds must be a list of {batch} integers (one per row)")
+            return [_generator(s) for s in seeds]
+        if state is None:
+            return None
+        if not self.state_bytes:
+            raise ProtocolError("bad_request", "this server has no torch: send seeds, not rng_state")
+        torch = _torch()
+        if state.dtype != np.uint8 or state.shape != (batch, self.state_bytes):
+            raise ProtocolError("bad_request", f"rng_state must be uint8 [{batch}, {self.state_bytes}], got "
+                                               f"{state.dtype} {list(state.shape)}")
+        gens = []
+        for row in state:
+            g = torch.Generator()
+            try:
+                g.set_state(torch.from_numpy(row.copy()))
+            except RuntimeError as exc:
+                raise ProtocolError("bad_request", f"rng_state is not a torch generator state: {exc}") from None
+            gens.append(g)
+        return gens
+
+    def _predict(self, header: dict, arrays: dict[str, np.ndarray]) -> tuple[dict, dict[str, np.ndarray]]:
+        obs, batch = self._observations(arrays)
+        steps = header.get("steps")
+        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= MAX_STEPS):
+            raise ProtocolError("bad_request", f"steps must be null or an integer in 1..{MAX_STEPS}, got {steps!r}")
+        gens = self._generators(header, arrays, batch)
+        policy = self.policy
+        try:
+            actions = policy.predict_chunk(obs, steps=steps, generators=gens)
+        except Exception as exc:  # noqa: BLE001 - the policy refused these inputs: one line to the client
+            text = str(exc).strip().splitlines()
+            raise ProtocolError("predict_failed", f"{type(exc).__name__}: {text[0] if text else ''}") from None
+        actions = np.asarray(actions, dtype=np.float32)
+        if actions.shape != (batch, policy.horizon, policy.action_dim):
+            raise ProtocolError("internal", f"the policy gave actions of shape {list(actions.shape)}")
+        out = {"actions": actions}
+        if "rng_state" in arrays:
+            out["rng_state"] = np.stack([g.get_state().numpy() for g in gens])
+        return {"type": "predict", "info": getattr(policy, "last_info", {}) or {}}, out
+
+
+def serve_policy(policy, description: dict, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
+                 max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, announce=print,
+                 stop: threading.Event | None = None) -> None:
+    """Serve ``policy`` until ``stop`` is set or Ctrl-C; ``announce(line)`` gets the address."""
+    server = PolicyServer(policy, description, host, port, max_batch, max_bytes)
+    try:
+        announce(f"serving {description.get('checkpoint') or 'a policy'} on {server.address} (protocol {PROTOCOL})")
+        server.serve_forever(stop)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
