@@ -85,6 +85,8 @@ def main():
     ap.add_argument("--port", type=int, default=5561)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--time", type=int, default=0, metavar="N",
+                    help="instead of serving: time N in-process calls at batch 1 for K = 10 and 1, print JSON")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -95,6 +97,18 @@ def main():
     desc = description(policy, peer["meta"], obs_shapes={"ee_pos": [2], "cube_pose": [3]},
                        name=f"lerobot:{args.checkpoint}", fingerprint=fp, kind="lerobot-diffusion",
                        sampler="ddim")
+    if args.time:
+        obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
+        out = {"threads": torch.get_num_threads(), "calls": args.time, "median_ms": {}}
+        for k in (10, 1):
+            times = []
+            for i in range(args.time + 10):
+                t = time.perf_counter()
+                policy.predict_chunk(obs, steps=k, generators=[torch.Generator().manual_seed(i)])
+                times.append(1000 * (time.perf_counter() - t))
+            out["median_ms"][str(k)] = float(np.median(times[10:]))
+        print(json.dumps(out))
+        return
     t = time.perf_counter()
     policy.predict_chunk({"ee_pos": np.zeros((1, 2, 2), np.float32), "cube_pose": np.zeros((1, 2, 3), np.float32)})
     print(f"warm-up call {1000 * (time.perf_counter() - t):.1f} ms", flush=True)

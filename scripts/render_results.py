@@ -1,0 +1,140 @@
+"""Render the docs' result tables from the results files they quote (issue 31).
+
+    python scripts/render_results.py           # rewrite every rendered block in README.md and docs/*.md
+    python scripts/render_results.py --check   # exit 1, one line per block, where a doc differs from its file
+
+A rendered block in a Markdown file is
+
+    <!-- render: NAME -->
+    ...table...
+    <!-- /render -->
+
+and NAME is one of RENDERERS below: a function of the repository root that reads its results
+file(s) under benchmarks/results/ and returns the block's text. So a number in such a table
+is the file's number, and a table edited by hand fails ``--check`` (tests/test_render_results.py).
+Tables outside blocks are not checked yet (docs/results.md says which are rendered).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = re.compile(r"(<!-- render: ([a-z0-9-]+) -->\n)(.*?)(<!-- /render -->)", re.S)
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def _p(p: float) -> str:
+    return f"{p:.2g}" if p >= 1e-3 else f"{p:.1e}".replace("e-0", "e-")
+
+
+def _ci(pooled: dict) -> str:
+    lo, hi = pooled["ci95"]
+    return f"{_pct(pooled['successes'] / pooled['episodes'])} [{_pct(lo)}, {_pct(hi)}]"
+
+
+def _mean_sd(row: dict) -> str:
+    return f"{_pct(row['mean'])} ± {_pct(row['sd'])}" if row.get("sd") is not None else _pct(row["mean"])
+
+
+def _load(root: Path, name: str) -> dict:
+    path = root / "benchmarks" / "results" / name
+    if not path.is_file():
+        raise SystemExit(f"error: {path.relative_to(root)} is missing (a rendered table quotes it)")
+    return json.loads(path.read_text())
+
+
+def defaults_ablation(root: Path) -> str:
+    d = _load(root, "defaults_ablation.json")
+    lines = ["| variant | seeds | success per seed | mean ± sd | pooled [95 % CI] | "
+             f"vs {d['baseline']} (McNemar p) |", "|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        vs = r.get("vs_baseline")
+        cmp = f"+{vs['a_only']} / −{vs['b_only']}, p = {_p(vs['p_value'])}" if vs else "—"
+        lines.append(f"| {r['variant']} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} "
+                     f"| {_mean_sd(r)} | {_ci(r['pooled'])} | {cmp} |")
+    return "\n".join(lines) + "\n"
+
+
+def peer_lerobot(root: Path) -> str:
+    d = _load(root, "peer_lerobot.json")
+    lat = _load(root, "peer_latency.json") if (root / "benchmarks/results/peer_latency.json").is_file() else None
+    lines = ["| policy | seeds | success per seed | mean ± sd | pooled [95 % CI] | train s (mean) | samples/s "
+             "| ms per chunk K=10 / K=1 |", "|---|---|---|---|---|---|---|---|"]
+    for side, label, key in (("dpkit", "dpkit default (tiny, x0, ee_rel)", "dpkit_in_process_ms"),
+                             ("lerobot", f"LeRobot {d['lerobot']['version']} DiffusionPolicy (defaults)",
+                              "lerobot_in_process_ms")):
+        r = d[side]
+        secs = [t for t in r["train_seconds"].values() if t]
+        sps = [v for v in r["samples_per_s"].values() if v]
+        ms = f"{lat[key]['10']:.1f} / {lat[key]['1']:.1f}" if lat else "—"
+        lines.append(f"| {label} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} | "
+                     f"{_mean_sd(r)} | {_ci(r['pooled'])} | {sum(secs) / len(secs):.0f} | "
+                     f"{sum(sps) / len(sps):.0f} | {ms} |")
+    for v in d.get("variants", []):
+        lines.append(f"| LeRobot, {v['label']} | {len(v['seeds'])} | "
+                     f"{', '.join(_pct(x) for x in v['per_seed'].values())} | {_mean_sd(v)} | {_ci(v['pooled'])} | "
+                     f"{sum(v['train_seconds'].values()) / len(v['train_seconds']):.0f} | — | — |")
+    p = d["paired_dpkit_vs_lerobot"]
+    lines.append("")
+    lines.append(f"Paired on the {p['episodes']} shared (training seed, episode) pairs: dpkit alone succeeds in "
+                 f"{p['a_only']}, LeRobot alone in {p['b_only']}, exact McNemar p = {_p(p['p_value'])}.")
+    return "\n".join(lines) + "\n"
+
+
+RENDERERS = {"defaults-ablation": defaults_ablation, "peer-lerobot": peer_lerobot}
+
+
+def docs(root: Path) -> list[Path]:
+    return [root / "README.md"] + sorted((root / "docs").glob("*.md"))
+
+
+def render_text(text: str, root: Path, where: str) -> tuple[str, list[str]]:
+    """(text with every block rendered, names of the blocks that changed)."""
+    changed: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in RENDERERS:
+            raise SystemExit(f"error: {where}: unknown rendered block '{name}' (known: {', '.join(RENDERERS)})")
+        body = RENDERERS[name](root)
+        if body != m.group(3):
+            changed.append(name)
+        return m.group(1) + body + m.group(4)
+
+    return BLOCK.sub(sub, text), changed
+
+
+def main(argv: list[str] | None = None, root: Path = ROOT) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 where a doc differs from its file")
+    args = ap.parse_args(argv)
+    stale, blocks = [], 0
+    for path in docs(root):
+        if not path.is_file():
+            continue
+        text = path.read_text()
+        blocks += len(BLOCK.findall(text))
+        new, changed = render_text(text, root, str(path.relative_to(root)))
+        for name in changed:
+            stale.append(f"{path.relative_to(root)}: table '{name}' differs from its results file")
+        if changed and not args.check:
+            path.write_text(new)
+    if args.check:
+        for line in stale:
+            print(line, file=sys.stderr)
+        print(f"{blocks} rendered tables, {len(stale)} differ from their results files")
+        return 1 if stale else 0
+    print(f"{blocks} rendered tables, {len(stale)} rewritten")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

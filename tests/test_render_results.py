@@ -1,0 +1,60 @@
+"""scripts/render_results.py: rendered tables equal their results files, hand edits are caught."""
+
+import importlib.util
+import shutil
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("render_results", ROOT / "scripts" / "render_results.py")
+render = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(render)
+
+
+def _copy(tmp_path) -> Path:
+    dst = tmp_path / "repo"
+    shutil.copytree(ROOT / "docs", dst / "docs")
+    shutil.copytree(ROOT / "benchmarks" / "results", dst / "benchmarks" / "results")
+    shutil.copy(ROOT / "README.md", dst / "README.md")
+    return dst
+
+
+def test_the_repository_s_tables_equal_their_files(capsys):
+    assert render.main(["--check"]) == 0
+    out = capsys.readouterr().out
+    assert int(out.split()[0]) >= 1 and " 0 differ" in out
+
+
+def test_a_table_edited_by_hand_fails_the_check_and_is_rendered_back(tmp_path, capsys):
+    repo = _copy(tmp_path)
+    doc = repo / "docs" / "policy.md"
+    before = doc.read_text()
+    assert "| rel-x0 | 3 | 48.5, 44.0, 50.5 |" in before
+    doc.write_text(before.replace("| rel-x0 | 3 | 48.5, 44.0, 50.5 |", "| rel-x0 | 3 | 58.5, 44.0, 50.5 |"))
+    assert render.main(["--check"], root=repo) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["docs/policy.md: table 'defaults-ablation' differs from its results file"]
+    assert render.main([], root=repo) == 0 and doc.read_text() == before
+    assert render.main(["--check"], root=repo) == 0
+
+
+def test_a_changed_results_file_changes_the_table(tmp_path):
+    import json
+    repo = _copy(tmp_path)
+    path = repo / "benchmarks" / "results" / "defaults_ablation.json"
+    d = json.loads(path.read_text())
+    d["rows"][0]["per_seed"]["0"] = 0.255
+    path.write_text(json.dumps(d))
+    assert render.main(["--check"], root=repo) == 1
+
+
+def test_unknown_blocks_and_missing_files_are_errors(tmp_path):
+    repo = _copy(tmp_path)
+    (repo / "docs" / "x.md").write_text("<!-- render: nope -->\n| a |\n<!-- /render -->\n")
+    with pytest.raises(SystemExit, match="unknown rendered block 'nope'"):
+        render.main(["--check"], root=repo)
+    (repo / "docs" / "x.md").unlink()
+    (repo / "benchmarks" / "results" / "defaults_ablation.json").unlink()
+    with pytest.raises(SystemExit, match="defaults_ablation.json is missing"):
+        render.main(["--check"], root=repo)
