@@ -1,6 +1,7 @@
 """Issue 27's ablation of the default recipe: one table from the evaluation folders.
 
-    python benchmarks/defaults_ablation.py RUNS_DIR [--baseline abs-eps] [--out benchmarks/results/defaults_ablation.json]
+    python benchmarks/defaults_ablation.py RUNS_DIR [--baseline abs-eps] [--only REGEX] [--what TEXT]
+                                           [--out benchmarks/results/defaults_ablation.json]
 
 RUNS_DIR holds one `dpkit eval` folder per training, ``ev-<variant>-s<seed>`` (made by
 ``experiments/defaults-ablation.sh``: every variant trained on one store with the same
@@ -38,9 +39,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("root", type=Path)
     ap.add_argument("--baseline", default="abs-eps")
+    ap.add_argument("--only", default="", help="a regular expression the variants must match in full")
+    ap.add_argument("--what", default="issue 27: ablation of the default recipe, tiny state policy, K = 10")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     runs = collect(args.root)
+    if args.only:
+        runs = {k: v for k, v in runs.items() if re.fullmatch(args.only, k)}
     if args.baseline not in runs:
         raise SystemExit(f"error: no ev-{args.baseline}-s* folders in {args.root}")
     rows = []
@@ -71,7 +76,7 @@ def main(argv: list[str] | None = None) -> dict:
         vs_text = f"+{vs['a_only']} / −{vs['b_only']}, p = {vs['p_value']:.2g}" if vs else "—"
         print(f"| {r['variant']} | {len(r['seeds'])} | {per} | {100 * r['mean']:.1f}{sd} | "
               f"{100 * r['pooled']['successes'] / r['pooled']['episodes']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] | {vs_text} |")
-    result = {"what": "issue 27: ablation of the default recipe, tiny state policy, K = 10",
+    result = {"what": args.what,
               "root": str(args.root), "baseline": args.baseline, "rows": rows}
     if args.out:
         args.out.write_text(json.dumps(result, indent=1))

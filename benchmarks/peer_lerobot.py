@@ -93,7 +93,22 @@ def table(args) -> dict:
            "lerobot": {"version": "0.6.1", **_side(lr_evals, {s: t["wall_s"] for s, t in lr_train.items()},
                                                      steps * batch)},
            "paired_dpkit_vs_lerobot": {"seeds": shared, **paired_comparison(a, b)},
+           "variants": [],
            "notes": args.note, "python": platform.python_version()}
+    for spec in args.variant:                      # NAME=LABEL: LeRobot runs lr<NAME>-s<seed>, ev-<NAME>-s<seed>
+        name, label = spec.split("=", 1)
+        evals = {int(m.group(1)): p for p in sorted(args.root.glob(f"ev-{name}-s*"))
+                 if (m := re.fullmatch(rf"ev-{re.escape(name)}-s(\d+)", p.name)) and (p / "summary.json").is_file()}
+        times = {s: json.loads((args.root / f"{name}-s{s}" / "train_time.json").read_text()) for s in evals}
+        row = {"name": name, "label": label, "extra_flags": next(iter(times.values())).get("extra_flags"),
+               **_side(evals, {s: t["wall_s"] for s, t in times.items()}, steps * batch)}
+        va = {(s, *k): v for s in evals if s in dp_evals for k, v in _episodes(dp_evals[s]).items()}
+        vb = {(s, *k): v for s in evals if s in dp_evals for k, v in _episodes(evals[s]).items()}
+        row["paired_dpkit_vs_this"] = paired_comparison(va, vb)
+        out["variants"].append(row)
+        pair = row["paired_dpkit_vs_this"]
+        print(f"variant {label}: " + " / ".join(f"{100 * v:.1f}" for v in row["per_seed"].values())
+              + f" (dpkit only {pair['a_only']}, this only {pair['b_only']})")
     for side in ("dpkit", "lerobot"):
         r = out[side]
         sps = [v for v in r["samples_per_s"].values() if v]
@@ -125,6 +140,8 @@ def main(argv=None) -> None:
     t.add_argument("--dpkit-variant", default="rel-x0")
     t.add_argument("--store-name", default="push-cube smooth, 100 demos (runs/i27/demos100.zarr)")
     t.add_argument("--note", default="")
+    t.add_argument("--variant", action="append", default=[], metavar="NAME=LABEL",
+                   help="LeRobot runs NAME-s<seed> with evaluations ev-NAME-s<seed> (another recipe)")
     t.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     run(args) if args.cmd == "run" else table(args)

@@ -51,8 +51,12 @@ def _load(root: Path, name: str) -> dict:
     return json.loads(path.read_text())
 
 
-def defaults_ablation(root: Path) -> str:
-    d = _load(root, "defaults_ablation.json")
+def ablation(name: str):
+    """The table of a benchmarks/defaults_ablation.py results file."""
+    return lambda root: _ablation(_load(root, name))
+
+
+def _ablation(d: dict) -> str:
     lines = ["| variant | seeds | success per seed | mean ± sd | pooled [95 % CI] | "
              f"vs {d['baseline']} (McNemar p) |", "|---|---|---|---|---|---|"]
     for r in d["rows"]:
@@ -66,22 +70,18 @@ def defaults_ablation(root: Path) -> str:
 def peer_lerobot(root: Path) -> str:
     d = _load(root, "peer_lerobot.json")
     lat = _load(root, "peer_latency.json") if (root / "benchmarks/results/peer_latency.json").is_file() else None
-    lines = ["| policy | seeds | success per seed | mean ± sd | pooled [95 % CI] | train s (mean) | samples/s "
-             "| ms per chunk K=10 / K=1 |", "|---|---|---|---|---|---|---|---|"]
-    for side, label, key in (("dpkit", "dpkit default (tiny, x0, ee_rel)", "dpkit_in_process_ms"),
-                             ("lerobot", f"LeRobot {d['lerobot']['version']} DiffusionPolicy (defaults)",
-                              "lerobot_in_process_ms")):
-        r = d[side]
-        secs = [t for t in r["train_seconds"].values() if t]
-        sps = [v for v in r["samples_per_s"].values() if v]
-        ms = f"{lat[key]['10']:.1f} / {lat[key]['1']:.1f}" if lat else "—"
+    lines = ["| policy | seeds | success per seed | mean ± sd | pooled [95 % CI] | training, seed 0: s (samples/s) "
+             "| ms per chunk K=10 / K=1 |", "|---|---|---|---|---|---|---|"]
+    rows = [("dpkit default (tiny, x0, ee_rel)", d["dpkit"], "dpkit_in_process_ms"),
+            (f"LeRobot {d['lerobot']['version']} DiffusionPolicy (its defaults)", d["lerobot"],
+             "lerobot_in_process_ms")]
+    rows += [(f"LeRobot, {v['label']}", v, None) for v in d.get("variants", [])]
+    for label, r, key in rows:
+        t0, sps0 = r["train_seconds"].get("0"), r["samples_per_s"].get("0")
+        train = f"{t0:.0f} ({sps0:.0f})" if t0 and sps0 else "—"
+        ms = f"{lat[key]['10']:.1f} / {lat[key]['1']:.1f}" if lat and key else "—"
         lines.append(f"| {label} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} | "
-                     f"{_mean_sd(r)} | {_ci(r['pooled'])} | {sum(secs) / len(secs):.0f} | "
-                     f"{sum(sps) / len(sps):.0f} | {ms} |")
-    for v in d.get("variants", []):
-        lines.append(f"| LeRobot, {v['label']} | {len(v['seeds'])} | "
-                     f"{', '.join(_pct(x) for x in v['per_seed'].values())} | {_mean_sd(v)} | {_ci(v['pooled'])} | "
-                     f"{sum(v['train_seconds'].values()) / len(v['train_seconds']):.0f} | — | — |")
+                     f"{_mean_sd(r)} | {_ci(r['pooled'])} | {train} | {ms} |")
     p = d["paired_dpkit_vs_lerobot"]
     lines.append("")
     lines.append(f"Paired on the {p['episodes']} shared (training seed, episode) pairs: dpkit alone succeeds in "
@@ -89,7 +89,9 @@ def peer_lerobot(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-RENDERERS = {"defaults-ablation": defaults_ablation, "peer-lerobot": peer_lerobot}
+RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
+             "execution-horizon": ablation("execution_horizon.json"),
+             "peer-lerobot": peer_lerobot}
 
 
 def docs(root: Path) -> list[Path]:

@@ -28,8 +28,8 @@ args = ap.parse_args()
 store = EpisodeStore.open(args.store)
 action_key = "action"
 if args.checkpoint:
-    meta = json.loads((Path(args.checkpoint) / "policy" / "policy.json").read_text()) \
-        if (Path(args.checkpoint) / "policy").is_dir() else json.loads((Path(args.checkpoint) / "policy.json").read_text())
+    ckpt = Path(args.checkpoint) / "policy" if (Path(args.checkpoint) / "policy").is_dir() else Path(args.checkpoint)
+    meta = json.loads((ckpt / "policy.json").read_text())
     action_key = meta["policy_config"].get("action_key", "action")
 fps = float(store.attrs["env_config"]["control_hz"])
 first = store.episode(0, ["ee_pos", "cube_pose", action_key])
@@ -44,7 +44,8 @@ for i in range(store.n_episodes):
                         "action": ep[action_key].astype(np.float32)}, "push the cube to the target")
 writer.close()
 peer = {"store": str(args.store), "action_key": action_key,
-        "inputs": {"observation.state": "ee_pos", "observation.environment_state": "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"},
+        "inputs": {"observation.state": "ee_pos",
+                   "observation.environment_state": "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"},
         "meta": {"env_config": store.attrs["env_config"], "action_mode": store.attrs.get("action_mode"),
                  "policy_config": {"obs": ["state"]}, "kind": "lerobot-diffusion"}}
 (args.out / "meta" / "peer.json").write_text(json.dumps(peer, indent=1))

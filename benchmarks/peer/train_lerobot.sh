@@ -6,6 +6,7 @@
 # Adam lr 1e-4, cosine schedule with 500 warm-up steps, no EMA). DDIM with 10 steps for
 # inference is set at serve time (benchmarks/peer/lerobot_server.py --steps).
 #   bash benchmarks/peer/train_lerobot.sh DATASET_DIR OUT_DIR SEED [LEROBOT_BIN_DIR]
+# EXTRA="--policy.prediction_type=sample --policy.optimizer_lr=5e-4" adds flags (a variant).
 set -euo pipefail
 DATA=$1; OUT=$2; SEED=$3; BIN=${4:-/work/lerobot-venv/bin}
 STEPS=${STEPS:-3000}; BATCH=${BATCH:-64}; WORKERS=${WORKERS:-2}
@@ -18,13 +19,13 @@ start=$(date +%s.%N)
   '--policy.down_dims=[32,64,128]' --policy.kernel_size=5 --policy.n_groups=8 \
   --policy.diffusion_step_embed_dim=64 \
   --steps="$STEPS" --batch_size="$BATCH" --num_workers="$WORKERS" --log_freq=100 --save_freq="$STEPS" \
-  --wandb.enable=false --seed="$SEED" --output_dir="$OUT" > "$OUT.log" 2>&1
+  --wandb.enable=false --seed="$SEED" --output_dir="$OUT" ${EXTRA:-} > "$OUT.log" 2>&1
 end=$(date +%s.%N)
 python3 - "$OUT" "$start" "$end" "$STEPS" "$BATCH" "$SEED" "$WORKERS" <<'PY'
-import json, sys
+import json, os, sys
 out, start, end, steps, batch, seed, workers = sys.argv[1:]
 wall = float(end) - float(start)
-json.dump({"wall_s": wall, "steps": int(steps), "batch": int(batch), "seed": int(seed),
+json.dump({"extra_flags": os.environ.get("EXTRA", ""), "wall_s": wall, "steps": int(steps), "batch": int(batch), "seed": int(seed),
            "dataloader_workers": int(workers), "samples_per_s": int(steps) * int(batch) / wall},
           open(f"{out}/train_time.json", "w"), indent=1)
 print(f"{out}: {wall:.0f} s, {int(steps) * int(batch) / wall:.0f} samples/s")
