@@ -31,7 +31,7 @@ def test_a_table_edited_by_hand_fails_the_check_and_is_rendered_back(tmp_path, c
     doc = repo / "docs" / "policy.md"
     before = doc.read_text()
     assert "| rel-x0 | 3 | 48.5, 44.0, 50.5 |" in before
-    doc.write_text(before.replace("| rel-x0 | 3 | 48.5, 44.0, 50.5 |", "| rel-x0 | 3 | 58.5, 44.0, 50.5 |"))
+    doc.write_text(before.replace("| rel-x0 | 3 | 48.5, 44.0, 50.5 |", "| rel-x0 | 3 | 58.5, 44.0, 50.5 |", 1))
     assert render.main(["--check"], root=repo) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["docs/policy.md: table 'defaults-ablation' differs from its results file"]
