@@ -91,6 +91,7 @@ def peer_lerobot(root: Path) -> str:
 
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
+             "defaults-screen": ablation("defaults_screen.json"),
              "peer-lerobot": peer_lerobot}
 
 
