@@ -3,6 +3,7 @@
 # experiments/defaults-ablation.sh: same store, same flags, same 200 seeded episodes). A variant
 # that wins here earns 3 training seeds before it may become a default.
 #   bash experiments/defaults-screen.sh [RUNS_DIR] [VARIANT ...]      (~8 min per variant here)
+#   SEEDS="1 2" bash experiments/defaults-screen.sh runs/i27 lr1e3     (more training seeds of a variant)
 #   python benchmarks/defaults_ablation.py RUNS_DIR --baseline rel-x0 --only 'rel-x0(-(lr1e3|noema|warm100))?' \
 #     --what "issue 27: one-seed screen" --out benchmarks/results/defaults_screen.json
 set -euo pipefail
@@ -17,9 +18,11 @@ VARIANTS=("$@")
 [ ${#VARIANTS[@]} -gt 0 ] || VARIANTS=(lr1e3 noema)
 for v in "${VARIANTS[@]}"; do
   name="rel-x0-$v"
-  [ -f "$R/$name-s0/policy/policy.json" ] || dpkit train --data "$R/demos100.zarr" --preset tiny --obs state --seed 0 \
-    --train.steps 3000 --train.threads 2 --progress false --policy.action_key action \
-    --policy.diffusion.prediction_type sample ${FLAGS[$v]} --out "$R/$name-s0"
-  [ -f "$R/ev-$name-s0/summary.json" ] || dpkit eval "$R/$name-s0" --steps 10 --episodes 200 --seed 1000 --workers 2 \
-    --progress false --plots false --names "$name-s0" --out "$R/ev-$name-s0"
+  for s in ${SEEDS:-0}; do
+    [ -f "$R/$name-s$s/policy/policy.json" ] || dpkit train --data "$R/demos100.zarr" --preset tiny --obs state \
+      --seed "$s" --train.steps 3000 --train.threads 2 --progress false --policy.action_key action \
+      --policy.diffusion.prediction_type sample ${FLAGS[$v]} --out "$R/$name-s$s"
+    [ -f "$R/ev-$name-s$s/summary.json" ] || dpkit eval "$R/$name-s$s" --steps 10 --episodes 200 --seed 1000 \
+      --workers 2 --progress false --plots false --names "$name-s$s" --out "$R/ev-$name-s$s"
+  done
 done
