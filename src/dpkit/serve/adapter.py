@@ -28,30 +28,10 @@ import numpy as np
 from dpkit import __version__
 from dpkit.config import DpkitError
 from dpkit.serve.protocol import (DEFAULT_PORT, DTYPES, MAX_BATCH, MAX_BYTES, MAX_STEPS, PROTOCOL, ProtocolError,
-                                  decode, encode, error_reply)
+                                  decode, encode, error_reply, generator_for, rng_state_bytes)
 
 LOWDIM_DTYPES = ("float32", "float64", "int32", "int64")
 KNOWN_TYPES = ("hello", "predict", "ping")
-
-
-def _torch():
-    try:
-        import torch
-    except ImportError:
-        return None
-    return torch
-
-
-def _state_bytes() -> int:
-    torch = _torch()
-    return int(torch.Generator().get_state().numel()) if torch is not None else 0
-
-
-def _generator(seed: int):
-    torch = _torch()
-    if torch is None:
-        return np.random.default_rng(int(seed) % (2 ** 63))
-    return torch.Generator().manual_seed(int(seed) % (2 ** 63))
 
 
 def description(policy, meta: dict, obs_shapes: dict | None = None, name: str = "", fingerprint: str = "",
@@ -82,7 +62,7 @@ class PolicyServer:
         self.description = description
         self.max_batch = int(max_batch)
         self.max_bytes = int(max_bytes)
-        self.state_bytes = _state_bytes()
+        self.state_bytes = rng_state_bytes()
         self.requests = 0
         self.errors = 0
         self._ctx = zmq.Context()
@@ -219,12 +199,12 @@ class PolicyServer:
             if (not isinstance(seeds, list) or len(seeds) != batch
                     or any(not isinstance(s, int) or isinstance(s, bool) for s in seeds)):
                 raise ProtocolError("bad_request", f"seeds must be a list of {batch} integers (one per row)")
-            return [_generator(s) for s in seeds]
+            return [generator_for(s) for s in seeds]
         if state is None:
             return None
         if not self.state_bytes:
             raise ProtocolError("bad_request", "this server has no torch: send seeds, not rng_state")
-        torch = _torch()
+        import torch                    # state_bytes > 0: torch is installed
         if state.dtype != np.uint8 or state.shape != (batch, self.state_bytes):
             raise ProtocolError("bad_request", f"rng_state must be uint8 [{batch}, {self.state_bytes}], got "
                                                f"{state.dtype} {list(state.shape)}")

@@ -4,7 +4,7 @@ A message is a ZeroMQ multipart message ``[header, buffer_0, buffer_1, ...]``. T
 header is a UTF-8 JSON object; its ``arrays`` list names every buffer in order
 (``key``, ``dtype`` from :data:`DTYPES`, ``shape``), and each buffer holds exactly
 that many bytes of a C-ordered little-endian array. Everything here needs only
-numpy (and torch for :func:`generator_for`): docs/policy-server.md is enough to
+numpy (and torch, where installed, for :func:`generator_for`): docs/policy-server.md is enough to
 speak it from any Python with pyzmq and numpy.
 """
 
@@ -136,17 +136,29 @@ def error_reply(code: str, message: str, request_id=None) -> list[bytes]:
     return encode(header)
 
 
+def _torch():
+    try:
+        import torch
+    except ImportError:            # a server of another framework (dpkit.serve.adapter) may have none
+        return None
+    return torch
+
+
 def generator_for(seed: int):
     """The torch generator the server draws a row's noise from when a request sends
-    integer ``seeds`` (also for a local policy that is to give the same actions)."""
-    import torch
+    integer ``seeds`` (also for a local policy that is to give the same actions); in a
+    Python without torch, a ``numpy.random.Generator`` of the same seed."""
+    torch = _torch()
+    if torch is None:
+        return np.random.default_rng(int(seed) % (2 ** 63))
     return torch.Generator().manual_seed(int(seed) % (2 ** 63))
 
 
 def rng_state_bytes() -> int:
-    """Bytes of a torch CPU generator's state (``rng_state`` rows; 5056 for mt19937)."""
-    import torch
-    return int(torch.Generator().get_state().numel())
+    """Bytes of a torch CPU generator's state (``rng_state`` rows; 5056 for mt19937);
+    0 without torch (then only ``seeds`` can be served)."""
+    torch = _torch()
+    return int(torch.Generator().get_state().numel()) if torch is not None else 0
 
 
 def json_safe(value):
