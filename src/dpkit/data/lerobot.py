@@ -28,7 +28,7 @@ import numpy as np
 
 from dpkit.config import DpkitError
 from dpkit.data.io import check_key, declare_keys, is_image, prepare_out, store_keys
-from dpkit.data.lerobot_v3 import BOOKKEEPING, LeRobotFolder
+from dpkit.data.lerobot_v3 import BOOKKEEPING, LeRobotFolder, read_json
 from dpkit.data.lerobot_v3_writer import V3Writer
 from dpkit.data.store import EpisodeStore
 
@@ -45,10 +45,7 @@ def import_lerobot(src: str | Path, out: str | Path, lowdim=(), images=(), actio
     names = [k for k, (dtype, _) in features.items() if k not in BOOKKEEPING and dtype != "string"]
     saved = {}
     if (src / "meta" / DPKIT_JSON).is_file():
-        try:
-            saved = json.loads((src / "meta" / DPKIT_JSON).read_text())
-        except (ValueError, UnicodeDecodeError):
-            raise DpkitError(f"{src}: meta/{DPKIT_JSON} is not JSON") from None
+        saved = read_json(src / "meta" / DPKIT_JSON)
         if not isinstance(saved, dict):
             raise DpkitError(f"{src}: meta/{DPKIT_JSON} is not a mapping")
     rename = dict(saved.get("keys") or {})         # LeRobot name -> dpkit name

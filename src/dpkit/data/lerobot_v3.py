@@ -56,7 +56,7 @@ def _arrow():
     return pa, pq
 
 
-def _json(path: Path):
+def read_json(path: Path):
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError, UnicodeDecodeError) as exc:
@@ -92,7 +92,7 @@ class LeRobotFolder:
         path = self.root / "meta" / "info.json"
         if not path.is_file():
             raise DpkitError(f"{self.root}: not a LeRobot dataset folder (no meta/info.json)")
-        info = _json(path)
+        info = read_json(path)
         if not isinstance(info, dict) or not isinstance(info.get("features"), dict):
             raise DpkitError(f"{path}: no 'features' mapping")
         self.version = str(info.get("codebase_version", ""))
@@ -111,7 +111,7 @@ class LeRobotFolder:
                 raise DpkitError(f"{path}: '{key}' is not a relative path template")
         self.tasks = self._read_tasks()
         self.episodes = self._read_episodes()
-        self._tables: dict[Path, object] = {}
+        self._table: tuple = (None, None)      # (path, table): episodes come in file order
 
     @property
     def videos(self) -> list[str]:
@@ -169,9 +169,9 @@ class LeRobotFolder:
         """The episode's parquet columns (videos and strings left out), in frame order."""
         import pyarrow.compute as pc
         path = self._path("data_path", ep)
-        if path not in self._tables:
-            self._tables = {path: _parquet(path)}             # episodes come in file order: keep one
-        table = self._tables[path]
+        if self._table[0] != path:
+            self._table = (path, _parquet(path))
+        table = self._table[1]
         if "episode_index" not in table.column_names:
             raise DpkitError(f"{path}: no episode_index column")
         rows = table.filter(pc.equal(table["episode_index"], ep["episode_index"]))

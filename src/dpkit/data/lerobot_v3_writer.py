@@ -101,6 +101,10 @@ class V3Writer:
         self._video_file = {k: 0 for k, (d, _) in self.features.items() if d == "video"}
         self._all: dict[str, list] = {k: [] for k in list(self.features) + list(BOOKKEEPING)}
 
+    def _spec(self, name: str) -> tuple[str, tuple]:
+        """(dtype, per-step shape) of a feature or of a bookkeeping column."""
+        return self.features.get(name) or (BOOKKEEPING[name], (1,))
+
     @staticmethod
     def _chunk_file(counter: int) -> tuple[int, int]:
         return counter // CHUNKS_SIZE, counter % CHUNKS_SIZE
@@ -118,7 +122,7 @@ class V3Writer:
         book = {"timestamp": (np.arange(n) / self.fps).astype(np.float32), "frame_index": np.arange(n),
                 "episode_index": np.full(n, e), "index": self.frames + np.arange(n),
                 "task_index": np.full(n, task_index)}
-        columns, fields = {}, []
+        columns = {}
         row = {"episode_index": e, "tasks": [task], "length": n}
         chunk, file = self._chunk_file(self._data_file)
         row.update({"data/chunk_index": chunk, "data/file_index": file,
@@ -140,7 +144,7 @@ class V3Writer:
         for name, dtype in BOOKKEEPING.items():
             columns[name] = pa.array(book[name].astype(dtype))
         for name in list(self.features) + list(BOOKKEEPING):
-            dtype, shape = self.features.get(name, (BOOKKEEPING.get(name), (1,)))
+            dtype, shape = self._spec(name)
             values = arrays[name] if name in arrays else book[name]
             for stat, v in _stats(np.asarray(values).reshape((n,) + tuple(shape)), dtype in ("image", "video")).items():
                 row[f"stats/{name}/{stat}"] = v
@@ -148,8 +152,7 @@ class V3Writer:
                 self._all[name].append(np.asarray(values).reshape(n, -1))
             else:                                       # images: statistics from about 8 frames per episode
                 self._all[name].append(np.asarray(values)[:: max(1, n // 8)])
-            fields.append(name)
-        table = pa.table({k: columns[k] for k in fields if k in columns})
+        table = pa.table(columns)       # features in order (videos are files), then bookkeeping
         self._rows.append(table)
         self._rows_bytes += table.nbytes
         self.episodes.append(row)
@@ -189,7 +192,7 @@ class V3Writer:
         """The ``huggingface`` schema note that lets ``datasets`` read the columns as LeRobot does."""
         out = {}
         for name in table.column_names:
-            dtype, shape = self.features.get(name, (BOOKKEEPING.get(name), (1,)))
+            dtype, shape = self._spec(name)
             if dtype == "image":
                 out[name] = {"_type": "Image"}
             elif shape == (1,):
@@ -222,7 +225,7 @@ class V3Writer:
         pq.write_table(tasks.replace_schema_metadata({"pandas": json.dumps(pandas_note)}), meta / "tasks.parquet")
         stats = {}
         for name, parts in self._all.items():
-            dtype, _ = self.features.get(name, (BOOKKEEPING.get(name), (1,)))
+            dtype, _ = self._spec(name)
             stats[name] = _stats(np.concatenate(parts), dtype in ("image", "video"))
             stats[name]["count"] = [self.frames]
         (meta / "stats.json").write_text(json.dumps(stats, indent=1))
