@@ -17,12 +17,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from lerobot_server import LeRobotDiffusion  # noqa: E402
-
-
-def env_state(cube):
-    yaw = 4.0 * cube[..., 2:3]
-    return np.concatenate([cube[..., :2], np.sin(yaw), np.cos(yaw)], -1).astype(np.float32)
+from lerobot_server import LeRobotDiffusion, env_state  # noqa: E402
 
 
 w = LeRobotDiffusion(Path(sys.argv[1]), steps=10)

@@ -32,7 +32,14 @@ from diffusers import DDIMScheduler  # noqa: E402
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy  # noqa: E402
 from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
 
+from dpkit.policy.features import lowdim_feature  # noqa: E402
 from dpkit.serve.adapter import description, serve_policy  # noqa: E402
+
+
+def env_state(cube_pose) -> np.ndarray:
+    """``observation.environment_state`` of the dataset (benchmarks/peer/export_store.py): the
+    cube features dpkit's policy sees, x, y, sin 4 yaw, cos 4 yaw."""
+    return lowdim_feature("cube_pose", cube_pose)
 
 
 class LeRobotDiffusion:
@@ -59,11 +66,8 @@ class LeRobotDiffusion:
     @torch.no_grad()
     def predict_chunk(self, obs, steps=None, generators=None):
         k = int(steps or self.default_steps)
-        pose = np.asarray(obs["cube_pose"], np.float32)
-        yaw = 4.0 * pose[..., 2:3]
-        env = np.concatenate([pose[..., :2], np.sin(yaw), np.cos(yaw)], axis=-1)
         batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
-                 "observation.environment_state": torch.from_numpy(env.astype(np.float32))}
+                 "observation.environment_state": torch.from_numpy(env_state(obs["cube_pose"]))}
         batch = self.pre(batch)
         d = self.policy.diffusion
         d.num_inference_steps = k

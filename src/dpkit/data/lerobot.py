@@ -102,6 +102,22 @@ def import_lerobot(src: str | Path, out: str | Path, lowdim=(), images=(), actio
     return store
 
 
+def lerobot_names(store: EpisodeStore, keys) -> dict[str, str]:
+    """dpkit key -> the LeRobot feature name an export gives it."""
+    declared, action_key = store_keys(store)
+    names = {}
+    for key in keys:
+        if key == action_key:
+            names[key] = "action"
+        elif key in declared.get("image", []):
+            names[key] = key if key.startswith("observation.") else f"observation.images.{key}"
+        elif key in declared.get("lowdim", []):
+            names[key] = key if key.startswith("observation.") else f"observation.{key}"
+        else:
+            names[key] = key
+    return names
+
+
 def _lerobot_feature(arr: np.ndarray, video: bool) -> tuple[str, tuple]:
     shape = tuple(int(s) for s in arr.shape[1:])
     if arr.dtype == np.uint8 and len(shape) == 3 and shape[-1] == 3:
@@ -113,18 +129,8 @@ def export_lerobot(data: str | Path, out: str | Path, fps: float = 0, task: str 
                    overwrite: bool = False, exclude=()) -> Path:
     store = EpisodeStore.open(data)
     attrs = store.attrs
-    declared, action_key = store_keys(store)
     keys = [k for k in store.keys if k not in exclude]
-    names = {}                       # dpkit key -> LeRobot name
-    for key in keys:
-        if key == action_key:
-            names[key] = "action"
-        elif key in declared.get("image", []):
-            names[key] = key if key.startswith("observation.") else f"observation.images.{key}"
-        elif key in declared.get("lowdim", []):
-            names[key] = key if key.startswith("observation.") else f"observation.{key}"
-        else:
-            names[key] = key
+    names = lerobot_names(store, keys)
     clash = [n for n in names.values() if n in BOOKKEEPING or list(names.values()).count(n) > 1]
     if clash:
         raise DpkitError(f"store key maps to the LeRobot name '{clash[0]}' twice or onto a reserved column")
