@@ -33,6 +33,6 @@ def test_train_step_takes_the_aliases_and_the_preset():
     assert cfg.policy.obs == ("rgb",) and cfg.policy.preset == "chi2023"
     assert cfg.policy.unet.down_dims == (256, 512, 1024) and cfg.train.steps == 7
     tiny = steps.build_config("train", {"data": "d.zarr", "out": "o"})
-    assert tiny.policy.unet.down_dims == (32, 64, 128) and tiny.train.lr == 5e-4
+    assert tiny.policy.unet.down_dims == (32, 64, 128) and tiny.train.lr == 1e-3
     with pytest.raises(DpkitError, match="unknown step kind"):
         steps.build_config("info", {})

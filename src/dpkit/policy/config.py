@@ -166,10 +166,11 @@ def preset(name: str) -> dict:
     """The values of a preset, as a training-config mapping (``policy`` sizes and
     ``train`` loop values), to lie below the user's own.
 
-    ``tiny`` was sized by measurement to train on 2 CPU cores in minutes; its learning
-    rate 5e-4 gave an open-loop action error after 3000 steps of 0.107 of the data's
-    spread, Chi et al.'s 1e-4 0.262 (docs/policy.md). ``chi2023`` is the full size of
-    Chi et al. (2023).
+    ``tiny`` was sized by measurement to train on 2 CPU cores in minutes. Its learning
+    rate: 5e-4 gave an open-loop action error after 3000 steps of 0.107 of the data's
+    spread, Chi et al.'s 1e-4 0.262; 1e-3 beat 5e-4 in closed loop on each of 3
+    training seeds (52.5 vs 47.7 %, paired p = 0.048; docs/policy.md, "Defaults").
+    ``chi2023`` is the full size of Chi et al. (2023).
     """
     if name == "tiny":
         return {"policy": {"preset": "tiny",
@@ -177,7 +178,7 @@ def preset(name: str) -> dict:
                                        "crop": 84, "stem_pool": True},
                            "unet": {"down_dims": [32, 64, 128], "kernel_size": 5, "n_groups": 8,
                                     "step_embed_dim": 64}},
-                "train": {"lr": 5e-4}}
+                "train": {"lr": 1e-3}}
     if name == "chi2023":
         return {"policy": {"preset": "chi2023",
                            "encoder": {"widths": [64, 128, 256, 512], "keypoints": 32, "feature_dim": 64,
