@@ -89,10 +89,34 @@ def peer_lerobot(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def failures(name: str):
+    """The table of a benchmarks/failures.py results file: each failure mode pooled, with
+    its share of the failures and the per-evaluation counts."""
+    return lambda root: _failures(_load(root, name))
+
+
+def _failures(d: dict) -> str:
+    pooled, per = d["pooled"], d["per_policy"]
+    lines = ["| failure mode | episodes | share of failures | per evaluation | mean final distance [cm] |",
+             "|---|---|---|---|---|"]
+    for mode, n in pooled["counts"].items():
+        if not n:
+            continue
+        each = " / ".join(str(p["counts"][mode]) for p in per.values())
+        dist = pooled["by_mode"][mode]["final_dist_m"]
+        lines.append(f"| {mode} | {n} | {_pct(n / pooled['failures'])} % | {each} | "
+                     f"{'—' if dist is None else f'{100 * dist:.1f}'} |")
+    lines.append(f"| all failures | {pooled['failures']} of {pooled['episodes']} episodes | | "
+                 f"{' / '.join(str(p['failures']) for p in per.values())} | |")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
-             "peer-lerobot": peer_lerobot}
+             "peer-lerobot": peer_lerobot,
+             "state-goal": ablation("state_goal.json"),
+             "state-goal-failures": failures("state_goal_failures.json")}
 
 
 def docs(root: Path) -> list[Path]:

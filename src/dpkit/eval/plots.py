@@ -1,4 +1,5 @@
-"""Figures of an evaluation: every cube trajectory on the table (seed Fig. 5.2, 5.5)."""
+"""Figures of an evaluation: every cube trajectory on the table (seed Fig. 5.2, 5.5) and,
+per policy, where and why its episodes failed (:mod:`dpkit.eval.failures`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 
 from dpkit.envs.config import PushCubeConfig  # noqa: E402
 from dpkit.eval.episodes import read_episodes  # noqa: E402
+from dpkit.eval.failures import plot_failures  # noqa: E402
 
 
 def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:
@@ -58,6 +60,9 @@ def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Pa
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)
+        failures = plot_failures(records, env, f"Failures: {name}", out / name / "failures.png")
+        if failures is not None:
+            written.append(failures)
     if len(names) > 1:
         cols = min(4, len(names))
         rows = (len(names) + cols - 1) // cols

@@ -55,7 +55,8 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
         obs[slot] = o
         t0[slot] = time.perf_counter()
         tracks[slot] = {"cube": [o["cube_pose"][:2].tolist()], "ee": [o["ee_pos"].tolist()],
-                        "calls": [], "start": o["cube_pose"][:2].tolist()}
+                        "calls": [], "start": o["cube_pose"][:2].tolist(),
+                        "start_yaw": float(o["cube_pose"][2])}
         if video is not None and video.wants(idx):
             filmed.add(slot)
             video.frame(slot, envs[slot])
@@ -106,7 +107,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                       "calls": len(tr["calls"]), "latencies_ms": lat,
                       "nfe": int(sum(c.get("nfe", 0) for c in tr["calls"])),
                       "batch": [c.get("batch", 1) for c in tr["calls"]],
-                      "crashed": False, "start": tr["start"], "end": cube[-1].tolist(),
+                      "crashed": False, "start": tr["start"], "start_yaw": tr["start_yaw"], "end": cube[-1].tolist(),
                       "held_s": float(tr.get("held_s", 0.0))}
             if cfg.latency != "none":           # what each call cost the simulated clock
                 result["sim_latencies_ms"] = [1000 * c.get("sim_latency_s", 0.0) for c in tr["calls"]]
@@ -117,6 +118,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
                 result["variation"] = env.variation
             if keep_trajectory:
                 result["trajectory"] = np.round(cube, 4).tolist()
+                result["ee_trajectory"] = np.round(ee[:, :2], 4).tolist()     # the arm's path (failure modes)
             if i in filmed:
                 video.finish(i, result)
             yield result

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, Entry
+from dpkit.eval.failures import failure_modes
 from dpkit.eval.seeds import seed_groups
 from dpkit.policy.checkpoint import sampling_of, size_mb
 from dpkit.provenance import versions
@@ -59,6 +60,9 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
         "trajectory_steps": mean([r["steps"] for r in ran]),
         "trajectory_steps_success": mean([r["steps"] for r in ran if r["success"]]),
         "cube_path_m": mean([r["cube_path"] for r in ran]),
+        # why the failed episodes failed (dpkit.eval.failures); None without logged paths
+        "failure_modes": (failure_modes(records, env_cfg.target, env_cfg.cube_size)
+                          if isinstance(env_cfg, PushCubeConfig) else None),
         "nfe_per_call": (sum(r["nfe"] for r in ran) / max(1, sum(r["calls"] for r in ran))),
         "steps_per_second": total_steps / elapsed if elapsed > 0 else float("nan"),
         "eval_seconds": elapsed,

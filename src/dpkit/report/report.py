@@ -255,6 +255,11 @@ def _figures(policies: list[dict], out: Path, groups: list[dict] = ()) -> list[t
                 seen.add(f)
                 figs.append((caption, f))
                 break
+    for p in policies:          # where and why each policy failed (dpkit.eval.failures)
+        f = Path(p["_dir"]) / p["name"].split(" (")[0] / "failures.png"
+        if f.is_file() and f not in seen:
+            seen.add(f)
+            figs.append((f"Failures of {p['name']}: where the episodes started, why they failed", f))
     return figs
 
 

@@ -1,0 +1,80 @@
+"""Where and why the cube is lost, pooled over the evaluations of several trainings.
+
+    python benchmarks/failures.py EVAL_DIR... [--what TEXT] --out benchmarks/results/NAME.json
+                                  [--figure docs/figures/NAME.png]
+
+Every EVAL_DIR is one `dpkit eval` folder; each of its policies' episodes get their
+failure modes (dpkit.eval.failures). The results file holds the counts per policy and
+pooled, and the mean final distance, path lengths and start distance of each mode; the
+figure is dpkit's failure figure of the pooled episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dpkit.envs.config import PushCubeConfig
+from dpkit.eval.episodes import read_episodes
+from dpkit.eval.failures import MODES, classify, failure_modes, plot_failures
+from dpkit.eval.summary import json_text
+
+
+def _mean(xs):
+    return float(np.mean(xs)) if xs else None
+
+
+def describe(records: list[dict], env: PushCubeConfig) -> dict:
+    modes = failure_modes(records, env.target, env.cube_size)
+    by_mode = {}
+    for m in MODES:
+        rs = [r for r in records if not r.get("success") and classify(r, env.target, env.cube_size) == m]
+        if rs:
+            by_mode[m] = {"episodes": len(rs),
+                          "final_dist_m": _mean([r["final_dist"] for r in rs if "final_dist" in r]),
+                          "cube_path_m": _mean([r["cube_path"] for r in rs if "cube_path" in r]),
+                          "start_dist_m": _mean([float(np.linalg.norm(np.subtract(r["start"][:2], env.target)))
+                                                 for r in rs if r.get("start")])}
+    ok = [r for r in records if r.get("success") and r.get("start")]
+    return {**(modes or {}), "by_mode": by_mode,
+            "success_start_dist_m": _mean([float(np.linalg.norm(np.subtract(r["start"][:2], env.target)))
+                                           for r in ok])}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("evals", nargs="+", type=Path)
+    ap.add_argument("--what", default="failure modes")
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--figure", type=Path)
+    args = ap.parse_args(argv)
+    env = PushCubeConfig()
+    per, pooled = {}, []
+    for d in args.evals:
+        summ = json.loads((d / "summary.json").read_text())
+        for pol in summ["policies"]:
+            recs = read_episodes(d / pol["name"] / "episodes.jsonl")
+            if not recs:
+                raise SystemExit(f"error: {d / pol['name'] / 'episodes.jsonl'} has no episodes")
+            per[f"{d}/{pol['name']}"] = describe(recs, env)
+            pooled += recs
+    doc = {"what": args.what, "evaluations": [str(d) for d in args.evals], "per_policy": per,
+           "pooled": describe(pooled, env), "env": {"target": list(env.target), "cube_size": env.cube_size}}
+    if args.figure:
+        n, s = len(pooled), sum(r["success"] for r in pooled)
+        plot_failures(pooled, env, f"{args.what}: {s}/{n} successful, pooled over {len(per)} evaluation{'s' if len(per) != 1 else ''}",
+                      args.figure)
+        doc["figure"] = str(args.figure)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json_text(doc) + "\n")
+    c = doc["pooled"].get("counts", {})
+    print(f"{doc['pooled'].get('failures', 0)} failures of {len(pooled)} episodes: "
+          + ", ".join(f"{m} {c[m]}" for m in MODES if c.get(m)))
+    return doc
+
+
+if __name__ == "__main__":
+    main()
