@@ -50,6 +50,17 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
     assert (out / "report" / "report.html").is_file()
     log = json.loads((out / "experiment_log.json").read_text())
     assert [s["kind"] for s in log["steps"]] == ["record", "filter", "train", "distill", "adapt", "eval", "report"]
+    # results.json: what the evaluation measured, episode by episode, with the step times
+    res = json.loads((out / "results.json").read_text())
+    assert res["format"] == "dpkit-experiment-results" and res["experiment"] == "mini" and res["size"] == "tiny"
+    assert [s["name"] for s in res["steps"]] == [s["name"] for s in log["steps"]]
+    ev = res["evaluations"]["ev"]
+    assert [p["name"] for p in ev["policies"]] == ["teacher-k2", "pd", "ad"] and ev["episodes"] == 2
+    for got, want in zip(ev["policies"], summary["policies"]):
+        assert (got["successes"], got["success_rate"], got["ci95"]) == (want["successes"], want["success_rate"],
+                                                                     want["ci95"])
+        assert len(got["episode_success"]) == 2 and got["episode_success"].count("1") == got["successes"]
+    assert res["versions"]["dpkit"] and "git_commit" in res
     # A second run finds every output and skips the work.
     log2 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False)).run()
     assert [s["skipped"] for s in log2["steps"][:5]] == [True] * 5
@@ -67,6 +78,12 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
     assert code == 2 and "--only nope: no step of that name" in err
     code, _, err = run_cli(["experiment", str(recipe), "--size", "huge", "--out", str(out)], capsys)
     assert code == 2 and "no size 'huge'" in err
+    # --publish DIR: the results file, copied as <experiment>-<size>.json
+    Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False,
+                            publish=str(tmp_path / "pub"))).run()
+    published = json.loads((tmp_path / "pub" / "mini-tiny.json").read_text())
+    assert published["evaluations"]["ev"]["policies"][0]["episode_success"] == \
+        res["evaluations"]["ev"]["policies"][0]["episode_success"]
 
 
 def test_repository_recipes_parse_at_both_sizes():

@@ -16,7 +16,7 @@ FLOORS = {
     "factory": 5,                 # the one loader of any checkpoint
     "serve": 6,                   # the policy server (loads through factory) and RemotePolicy (eval uses it)
     "eval": 7,
-    "report": 8,
+    "report": 8, "results": 8,   # results: an experiment's results file, read off its evaluations
     "steps": 9,                   # names the steps' functions as strings, imports none of them
     "experiment": 10, "quickstart": 10,
     "cli": 11,

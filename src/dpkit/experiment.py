@@ -20,7 +20,9 @@ A recipe is YAML::
 read as YAML: nothing is executed). Names refer to earlier steps' outputs under
 ``--out``; a step whose output exists is skipped, so an interrupted experiment
 goes on where it stopped. ``config:`` in a step merges a recipe file (relative to
-the experiment file) below the step's own keys.
+the experiment file) below the step's own keys. At the end ``OUT/results.json``
+gathers what the evaluation steps measured (:mod:`dpkit.results`); ``--publish
+benchmarks/results`` copies it there.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ import yaml
 
 from dpkit import steps
 from dpkit.config import DpkitError, coerce, load_recipe, merge, save_config
+from dpkit.results import write_results
 
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
@@ -50,6 +53,7 @@ class ExperimentConfig:
     only: str = ""            # run just the step of this name (the outputs it reads must exist)
     until: str = ""           # run every step up to and including this one
     dry_run: bool = False     # build and check every step's config, run nothing
+    publish: str = ""         # a folder (benchmarks/results): copy OUT/results.json there as <name>-<size>.json
 
     def validate(self) -> None:
         if not self.recipe:
@@ -134,6 +138,10 @@ class Runner:
             (self.out / "experiment_log.json").write_text(json.dumps(log, indent=1))
             if name in (self.cfg.only, self.cfg.until):
                 break
+        evals = {n: self.outputs[n] for item in self.steps for k, n, _ in [self._parse(item)]
+                 if k == "eval" and n in self.outputs}
+        path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish)
+        print(f"results: {path}" + (f" (published to {self.cfg.publish})" if self.cfg.publish else ""))
         return log
 
     @staticmethod

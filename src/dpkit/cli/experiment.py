@@ -6,7 +6,8 @@ from dpkit.experiment import ExperimentConfig, run_experiment
 
 Config = ExperimentConfig
 POSITIONAL = "recipe"
-USAGE = "experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP | --until STEP] [--dry-run]"
+USAGE = ("experiments/RECIPE.yaml [--size small|full] [--out DIR] [--only STEP | --until STEP] [--dry-run] "
+         "[--publish benchmarks/results]")
 
 
 def run(cfg: ExperimentConfig) -> int:
