@@ -89,6 +89,26 @@ def peer_lerobot(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def state_goal(root: Path) -> str:
+    """Issue 27's state goal: each training seed on 500 episodes, its training time, the verdict."""
+    d = _load(root, "state_goal.json")
+    lines = ["| recipe | seeds | success per seed | mean ± sd | spread | pooled [95 % CI] | training per seed [s] |",
+             "|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        times = ", ".join(f"{t:.0f}" for t in r["train_seconds"].values() if t)
+        lines.append(f"| {r['variant']} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} "
+                     f"| {_mean_sd(r)} | {_pct(r['spread'])} | {_ci(r['pooled'])} | {times} |")
+    r = d["rows"][0]
+    low, slow = min(r["per_seed"].values()), max(t for t in r["train_seconds"].values() if t)
+    verdict = [("each seed ≥ 90 %", low >= 0.9, f"lowest {_pct(low)} %"),
+               ("spread ≤ 5 points", r["spread"] <= 0.05, f"{_pct(r['spread'])} points"),
+               ("training ≤ 20 min", slow <= 1200, f"longest {slow / 60:.1f} min")]
+    lines.append("")
+    lines.append("Goal: " + "; ".join(f"{what}: {'met' if ok else 'missed'} ({fig})" for what, ok, fig in verdict)
+                 + ".")
+    return "\n".join(lines) + "\n"
+
+
 def failures(name: str):
     """The table of a benchmarks/failures.py results file: each failure mode pooled, with
     its share of the failures and the per-evaluation counts."""
@@ -115,7 +135,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
              "peer-lerobot": peer_lerobot,
-             "state-goal": ablation("state_goal.json"),
+             "state-goal": state_goal,
              "state-goal-failures": failures("state_goal_failures.json")}
 
 

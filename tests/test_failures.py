@@ -94,3 +94,27 @@ def test_an_evaluation_writes_failure_modes_and_the_figure(tiny_policy, tmp_path
     assert len(ep["ee_trajectory"]) == len(ep["trajectory"]) and "start_yaw" in ep
     if modes["failures"]:
         assert (tmp_path / "ev" / "p" / "failures.png").is_file()
+
+
+def test_the_failure_benchmark_pools_evaluations_and_splits_by_start(tmp_path):
+    from conftest import load_repo_script
+    bench = load_repo_script("benchmarks/failures.py")
+    evals = []
+    for k, cases in enumerate((["near miss", "overshot"], ["still pushing"])):
+        d = tmp_path / f"ev{k}"
+        (d / "p").mkdir(parents=True)
+        recs = [dict(CASES[m], episode=i, seed=i, steps=240, final_dist=0.1, cube_path=0.3)
+                for i, m in enumerate(cases)]
+        recs.append(dict(record(line((0.3, -0.3), (0.6, 0.0), 50), success=True), episode=9, seed=9, steps=50,
+                         final_dist=0.01, cube_path=0.4))
+        (d / "p" / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+        (d / "summary.json").write_text(json.dumps({"policies": [{"name": "p"}]}))
+        evals.append(str(d))
+    doc = bench.main(evals + ["--out", str(tmp_path / "r.json"), "--figure", str(tmp_path / "f.png")])
+    assert doc["pooled"]["counts"]["near miss"] == doc["pooled"]["counts"]["still pushing"] == 1
+    assert doc["pooled"]["failures"] == 3 and doc["pooled"]["episodes"] == 5
+    assert [v["failures"] for v in doc["per_policy"].values()] == [2, 1]
+    band = doc["by_start_y"]["[-0.35, -0.20)"]
+    assert band["episodes"] == 2 and band["success_rate"] == 1.0 and band["steps_success"] == 50
+    assert json.loads((tmp_path / "r.json").read_text())["pooled"]["failures"] == 3
+    assert (tmp_path / "f.png").is_file()
