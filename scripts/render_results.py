@@ -23,6 +23,8 @@ import re
 import sys
 from pathlib import Path
 
+from dpkit.stats import wilson_interval
+
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = re.compile(r"(<!-- render: ([a-z0-9-]+) -->\n)(.*?)(<!-- /render -->)", re.S)
 
@@ -109,6 +111,45 @@ def state_goal(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def cube_size(root: Path) -> str:
+    """docs/results.md's cube-size table: each policy's 3 seeds pooled per condition."""
+    d = _load(root, "gen_cube_size_state.json")["conditions"]
+    cols = (("eval-smaller", "4–4.5 cm"), ("eval-5cm", "5 cm (trained)"), ("eval-larger", "5.5–6 cm"))
+    rows = (("absolute", "absolute EE targets"), ("relative", "relative EE deltas"),
+            ("absolute-varied", "absolute, trained on 4–6 cm cubes"))
+    lines = ["| policy | " + " | ".join(c for _, c in cols) + " |", "|---|" + "---|" * len(cols)]
+    for key, label in rows:
+        cells = []
+        for cond, _ in cols:
+            pols = [v for k, v in d[cond]["policies"].items() if re.fullmatch(rf"{key}-seed-\d+-k10", k)]
+            succ, n = sum(p["successes"] for p in pols), sum(p["episodes"] for p in pols)
+            lo, hi = wilson_interval(succ, n)
+            cells.append(f"{_pct(succ / n)} % [{_pct(lo)}, {_pct(hi)}]")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def colour_shift(root: Path) -> str:
+    """docs/results.md's 3-seed colour/lighting table: per cell the seeds, mean ± sd, pooled interval;
+    a condition whose episodes equal the plain ones exactly (no lost or won episode) says so."""
+    d = _load(root, "gen_colour_shift_3seed.json")
+    cols = (("eval-plain", "plain"), ("eval-lighting", "lighting shift"), ("eval-colour", "colour shift"))
+    lines = ["| policy | " + " | ".join(c for _, c in cols) + " |", "|---|" + "---|" * len(cols)]
+    for key, label in (("rgb-k10", "RGB"), ("seg-k10", "segmentation")):
+        cells = []
+        for cond, _ in cols:
+            x = d["groups"][key][cond]
+            vs = x.get("vs_reference_pooled")
+            ms = f"{_pct(x['success_mean'])} ± {_pct(x['success_std'])}"
+            if vs and vs["lost"] == vs["won"] == 0:
+                cells.append(f"the plain episodes exactly: {ms}")
+                continue
+            lo, hi = x["pooled_ci95"]
+            cells.append(f"{' / '.join(_pct(p['success_rate']) for p in x['per_seed'])}: {ms} [{_pct(lo)}, {_pct(hi)}]")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def failures(name: str):
     """The table of a benchmarks/failures.py results file: each failure mode pooled, with
     its share of the failures and the per-evaluation counts."""
@@ -136,6 +177,8 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "defaults-screen": ablation("defaults_screen.json"),
              "peer-lerobot": peer_lerobot,
              "state-goal": state_goal,
+             "cube-size": cube_size,
+             "colour-shift-3seed": colour_shift,
              "state-goal-failures": failures("state_goal_failures.json")}
 
 
