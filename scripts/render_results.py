@@ -150,6 +150,35 @@ def colour_shift(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+# The seed's figures beside dpkit's (thesis Tables 5.4 and 5.5; RTX 3080, 1000 episodes): constants
+# of the comparison, not results of this repository.
+SEED_T54 = {("teacher", 10): "74.5 %", ("original", 2): "10.1 %", ("original", 1): "0.6 % (Table 5.5)",
+            ("progressive", 2): "70.2 % (Dest3)", ("progressive", 1): "26.5 % (Table 5.5)"}
+
+
+def distill_rgb(root: Path) -> str:
+    """docs/results.md's Table 5.4 for the tiny RGB teacher: the rows named below, each with its
+    share of the teacher and, for the students, the goal it is held to."""
+    d = _load(root, "distill_rgb30k.json")
+    rows = {r["name"]: r for r in d["rows"]}
+    show = (("rgb30k-teacher-K10", "teacher", "teacher"), ("rgb30k-teacher-K2", "original (undistilled)", "original"),
+            ("rgb30k-teacher-K1", "original (undistilled)", "original"),
+            ("rgb30k-v-K2", "progressive, v-student (1000 it./stage)", "progressive"),
+            ("rgb30k-v-K1", "progressive, v-student (1000 it./stage)", "progressive"))
+    lines = ["| policy | K | dpkit (small, CPU) | of the teacher | seed (Table 5.4, 1000 ep.) |",
+             "|---|---|---|---|---|"]
+    for name, label, kind in show:
+        r = rows[name]
+        share = "–" if name == d["reference"].rsplit("/", 1)[-1] else f"{_pct(r['of_reference'])} %"
+        goal = d["goals"].get(str(r["steps"])) if r.get("distilled") else None
+        if goal is not None:
+            share += f" (goal {100 * goal:.0f} %: {'met' if r['of_reference'] >= goal else 'missed'})"
+        lo, hi = r["ci95"]
+        lines.append(f"| {label} | {r['steps']} | {_pct(r['success_rate'])} % [{_pct(lo)}, {_pct(hi)}] | {share} | "
+                     f"{SEED_T54[(kind, r['steps'])]} |")
+    return "\n".join(lines) + "\n"
+
+
 def failures(name: str):
     """The table of a benchmarks/failures.py results file: each failure mode pooled, with
     its share of the failures and the per-evaluation counts."""
@@ -178,6 +207,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "peer-lerobot": peer_lerobot,
              "state-goal": state_goal,
              "cube-size": cube_size,
+             "distill-rgb": distill_rgb,
              "colour-shift-3seed": colour_shift,
              "state-goal-failures": failures("state_goal_failures.json")}
 
