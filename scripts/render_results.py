@@ -204,6 +204,7 @@ def _failures(d: dict) -> str:
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
+             "batch-screen": ablation("batch_screen.json"),
              "peer-lerobot": peer_lerobot,
              "state-goal": state_goal,
              "cube-size": cube_size,
