@@ -22,7 +22,7 @@ import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.episodes import read_episodes
-from dpkit.eval.failures import MODES, classify, failure_modes, plot_failures
+from dpkit.eval.failures import MODES, classify, failure_modes, plot_failures, start_distance
 from dpkit.eval.summary import json_text
 
 
@@ -32,19 +32,19 @@ def _mean(xs):
 
 def describe(records: list[dict], env: PushCubeConfig) -> dict:
     modes = failure_modes(records, env.target, env.cube_size)
-    by_mode = {}
-    for m in MODES:
-        rs = [r for r in records if not r.get("success") and classify(r, env.target, env.cube_size) == m]
-        if rs:
-            by_mode[m] = {"episodes": len(rs),
-                          "final_dist_m": _mean([r["final_dist"] for r in rs if "final_dist" in r]),
-                          "cube_path_m": _mean([r["cube_path"] for r in rs if "cube_path" in r]),
-                          "start_dist_m": _mean([float(np.linalg.norm(np.subtract(r["start"][:2], env.target)))
-                                                 for r in rs if r.get("start")])}
+    grouped: dict[str, list[dict]] = {}
+    for r in records:
+        mode = None if r.get("success") else classify(r, env.target, env.cube_size)
+        if mode is not None:
+            grouped.setdefault(mode, []).append(r)
+    by_mode = {m: {"episodes": len(rs),
+                   "final_dist_m": _mean([r["final_dist"] for r in rs if "final_dist" in r]),
+                   "cube_path_m": _mean([r["cube_path"] for r in rs if "cube_path" in r]),
+                   "start_dist_m": _mean([start_distance(r, env.target) for r in rs if r.get("start")])}
+               for m in MODES if (rs := grouped.get(m))}
     ok = [r for r in records if r.get("success") and r.get("start")]
     return {**(modes or {}), "by_mode": by_mode,
-            "success_start_dist_m": _mean([float(np.linalg.norm(np.subtract(r["start"][:2], env.target)))
-                                           for r in ok])}
+            "success_start_dist_m": _mean([start_distance(r, env.target) for r in ok])}
 
 
 BANDS = ((-0.35, -0.2), (-0.2, 0.0), (0.0, 0.2), (0.2, 0.35))     # lateral start y [m]
@@ -73,11 +73,12 @@ def by_band(records: list[dict], env: PushCubeConfig, store: Path | None) -> dic
         s = EpisodeStore.open(store)
         ends = np.asarray(s.episode_ends)
         first = np.r_[0, ends[:-1]]
-        ys = np.asarray(s.array("cube_pose")[:])[first, 1]
-        for band in {_band(float(y)) for y in ys}:
-            m = np.array([_band(float(y)) == band for y in ys])
-            res.setdefault(band, {})["expert"] = {"demos": int(m.sum()), "steps_mean": float((ends - first)[m].mean()),
-                                                  "steps_max": int((ends - first)[m].max())}
+        bands = np.array([_band(float(y)) for y in np.asarray(s.array("cube_pose")[:])[first, 1]])
+        lengths = ends - first
+        for band in set(bands):
+            m = bands == band
+            res.setdefault(band, {})["expert"] = {"demos": int(m.sum()), "steps_mean": float(lengths[m].mean()),
+                                                  "steps_max": int(lengths[m].max())}
     order = [_band(lo) for lo, _ in BANDS] + ["outside"]
     return {band: res[band] for band in order if band in res}
 

@@ -88,7 +88,9 @@ class Runner:
         self.name = doc.get("name", self.path.stem)
         self.out = Path(cfg.out or f"runs/{self.name}-{cfg.size}")
         self.outputs: dict[str, Path] = {}
-        self.names = [self._parse(item)[1] for item in self.steps]    # a step is referred to, and writes, by its name
+        parsed = [self._parse(item) for item in self.steps]
+        self.names = [name for _, name, _ in parsed]      # a step is referred to, and writes, by its name
+        self.kinds = {name: kind for kind, name, _ in parsed}
         for name in self.names:
             if self.names.count(name) > 1:
                 raise DpkitError(f"recipe {self.path}: two steps are named '{name}' (names must be unique: "
@@ -138,8 +140,7 @@ class Runner:
             (self.out / "experiment_log.json").write_text(json.dumps(log, indent=1))
             if name in (self.cfg.only, self.cfg.until):
                 break
-        evals = {n: self.outputs[n] for item in self.steps for k, n, _ in [self._parse(item)]
-                 if k == "eval" and n in self.outputs}
+        evals = {n: out for n, out in self.outputs.items() if self.kinds[n] == "eval"}
         path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish)
         print(f"results: {path}" + (f" (published to {self.cfg.publish})" if self.cfg.publish else ""))
         return log

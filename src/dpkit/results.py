@@ -1,6 +1,6 @@
 """The machine-readable results of an experiment (``OUT/results.json``, issue 31).
 
-``dpkit experiment`` writes it after every step: for each evaluation step, each policy's
+``dpkit experiment`` writes it at the end of each run: for each evaluation step, each policy's
 success count, rate and Wilson interval, its latency, training and distillation time,
 failure modes and the success of every episode in order (``episode_success``, a string
 of 0/1, so that two policies of one file can be compared pair by pair); the groups of
@@ -13,12 +13,11 @@ versions and the git commit. ``--publish DIR`` copies it to
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 
 from dpkit.eval.episodes import read_episodes
-from dpkit.eval.summary import json_text
+from dpkit.eval.summary import write_json
 from dpkit.provenance import versions
 
 FORMAT = "dpkit-experiment-results"
@@ -58,9 +57,7 @@ def write_results(out: Path, experiment: str, size: str, variables: dict, log: d
                            if (path / "summary.json").is_file()},
            "versions": versions(), "git_commit": git_commit()}
     path = Path(out) / "results.json"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json_text(doc) + "\n")
-    os.replace(tmp, path)
+    write_json(path, doc)
     if publish:
         dest = Path(publish)
         dest.mkdir(parents=True, exist_ok=True)

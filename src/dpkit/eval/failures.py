@@ -87,10 +87,14 @@ def failure_modes(records: list[dict], target, cube_size: float = 0.05) -> dict 
     return {"counts": counts, "failures": failed, "unclassified": unlogged, "episodes": len(records)}
 
 
+def start_distance(record: dict, target) -> float:
+    """How far (m, in the table plane) the episode's cube started from the target."""
+    return float(np.linalg.norm(np.asarray(record["start"][:2], dtype=float) - np.asarray(target, dtype=float)[:2]))
+
+
 def _binned_success(records: list[dict], target, bins: int = 5):
     from dpkit.stats import wilson_interval
-    rows = [(float(np.linalg.norm(np.asarray(r["start"][:2]) - np.asarray(target)[:2])), bool(r["success"]))
-            for r in records if r.get("start")]
+    rows = [(start_distance(r, target), bool(r["success"])) for r in records if r.get("start")]
     if len(rows) < bins:
         return []
     rows.sort()
@@ -120,8 +124,9 @@ def plot_failures(records: list[dict], env, title: str, path: Path) -> Path | No
     if ok:
         x, y = zip(*[(s[0], s[1]) for s in ok])
         ax.scatter(y, x, s=8, color="tab:green", alpha=0.5, lw=0, label="success")
+    mode_of = [classify(r, env.target, env.cube_size) for r in records]
     for mode in MODES:
-        pts = [r["start"] for r in records if r.get("start") and classify(r, env.target, env.cube_size) == mode]
+        pts = [r["start"] for r, m in zip(records, mode_of) if r.get("start") and m == mode]
         if pts:
             x, y = zip(*[(s[0], s[1]) for s in pts])
             ax.scatter(y, x, s=16, color=COLORS[mode], marker="x", lw=1.0, label=mode)

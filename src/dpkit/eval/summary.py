@@ -92,6 +92,11 @@ def write_summary(path: Path, cfg: EvalConfig, summaries: list[dict]) -> None:
     """``path`` (the evaluation's summary.json) with every policy's summary, written atomically."""
     doc = {"format": "dpkit-eval", "episodes": cfg.episodes, "seed": cfg.seed, "group": cfg.group,
            "policies": summaries, "seed_groups": seed_groups(summaries)}
+    write_json(path, doc)
+
+
+def write_json(path: Path, obj) -> None:
+    """``path`` with the valid JSON of ``obj`` (:func:`json_text`), written atomically."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json_text(doc))
+    tmp.write_text(json_text(obj))
     os.replace(tmp, path)
