@@ -1,32 +1,65 @@
-# The seed's Table 5.5: the time-critical task. 400 joint-angle demonstrations within 5 s of
-# simulated time; the policy's latency is charged to the clock; teacher at 1 step vs the
-# progressive student (80 % teacher weight, V4) at 1 and 2 steps.
+# The seed's Table 5.5: the time-critical push (5 s of simulated time; every policy call
+# holds the robot for its latency, which is charged to the clock) -- again, on dpkit's default
+# recipe, with each policy paying for its own network evaluations (issue 29):
+#   dpkit experiment experiments/table-5.5.yaml --size small --out runs/table-5.5-small --publish benchmarks/results
+# (run from the repository root; the table in docs/results.md is rendered from
+# benchmarks/results/table-5.5-small.json by scripts/render_results.py)
+# Policies: the teacher at K = 10, 4, 2, 1; the seed's Dest3 (experiments/distill-progressive-seed.yaml:
+# sample space, V4 0.2 hard / 0.8 teacher, 100 -> 1 in six stages; its 3-step stage at K = 2 is
+# the seed's "Dest3 - 2 steps"); dpkit's default progressive student at 1 and 2 steps; consistency
+# distillation at 1 and 3; the adaptive teacher (coverage, and confidence probed by the 1-step
+# student; K from 2 to 10). Latency: the `rtx3080-seed` profile (a + b * NFE through the seed's
+# 0.154 s at K = 10 and ~0.053 s at K = 2) and this machine's (benchmarks/latency_profile.py,
+# 2-core CPU, tiny state preset; run from the repository root), each with sync, async and rtc
+# execution (rtc for the policies that sample in K >= 2 steps: for a 1-step student rtc is async,
+# exactly; the adaptive wrapper runs rtc as async -- docs/realtime.md).
+# Deviations from the seed, on purpose: dpkit's default recipe (relative EE actions, x0 prediction,
+# tiny state U-Net), where the seed recorded joint angles and trained a 63 M image policy; one
+# training seed (issue 31 asks for three).
 name: table-5.5
 sizes:
-  # Latency: the seed's RTX-3080 times (~0.053 s per chunk) as a fixed charge, so that
-  # the result does not depend on this CPU; `latency: measured` charges real wall time.
-  small: {unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, lr: 5.0e-4, episodes: 500, workers: 2,
-          epochs_scale: 0.1, latency: fixed, latency_s: 0.053}
-  full:  {unet_dims: [256, 512, 1024], demos: 400, preset: chi2023, train_steps: 200000, lr: 1.0e-4, episodes: 1000, workers: 8,
-          epochs_scale: 1.0, latency: measured, latency_s: 0.0}
+  small: {unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, episodes: 500, cpu_episodes: 200,
+          workers: 2, epochs_scale: 0.1, cpu_profile: benchmarks/results/latency_profile_cpu_tiny_state.json}
+  full:  {unet_dims: [256, 512, 1024], demos: 400, preset: chi2023, train_steps: 200000, episodes: 1000, cpu_episodes: 1000,
+          workers: 8, epochs_scale: 1.0, cpu_profile: benchmarks/results/latency_profile_cpu_tiny_state.json}
 steps:
-  - record: {name: demos, variant: time-critical, expert: fast, episodes: "${demos}", seed: 0,
-             workers: "${workers}"}
+  - record: {name: demos, variant: time-critical, expert: fast, env: {action_mode: ee_rel}, episodes: "${demos}",
+             seed: 0, workers: "${workers}"}
   - train: {name: teacher, data: demos, preset: "${preset}", obs: [state], seed: 0,
-            policy: {diffusion: {prediction_type: epsilon}, unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}", lr: "${lr}"}}
-  - distill: {name: dest3, teacher: teacher, config: distill-progressive.yaml, loss: V4,
-              hard_weight: 0.2, soft_weight: 0.8, epochs_scale: "${epochs_scale}"}
-  - eval: {name: tc, checkpoints: ["teacher@1", dest3, dest3/steps-2],
-           names: [original-K1, dest3-1-step, dest3-2-steps], variant: time-critical,
-           latency: "${latency}", fixed_latency_s: "${latency_s}", episodes: "${episodes}", workers: "${workers}"}
-  # Beyond the seed: the same chain with a v-prediction student and the v-loss
-  # (experiments/distill-progressive-v.yaml), which keeps the teacher's open-loop accuracy
-  # down to one step on the push task (docs/distillation.md).
-  - distill: {name: pd-v, teacher: teacher, config: distill-progressive-v.yaml, epochs_scale: "${epochs_scale}"}
-  - eval: {name: tc-v, checkpoints: [pd-v, pd-v/steps-2], names: [pd-v-1-step, pd-v-2-steps],
-           variant: time-critical, latency: "${latency}", fixed_latency_s: "${latency_s}",
-           episodes: "${episodes}", workers: "${workers}"}
-  # Reference, not in the seed's table: what the teacher does at K = 10 when thinking is free.
-  - eval: {name: tc-ref, checkpoints: ["teacher@10"], names: [teacher-K10-no-latency], variant: time-critical,
+            policy: {unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}"}}
+  - distill: {name: dest3, teacher: teacher, config: distill-progressive-seed.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: student, teacher: teacher, epochs_scale: "${epochs_scale}"}
+  - distill: {name: cd, teacher: teacher, config: distill-consistency.yaml, epochs_scale: "${epochs_scale}"}
+  - adapt: {name: cov, policy: teacher, adaptive: {source: coverage, base_steps: 2, max_steps: 10}}
+  - adapt: {name: conf, policy: teacher, prober: student,
+            adaptive: {source: confidence, base_steps: 2, max_steps: 10, probes: 2, probe_steps: 1,
+                       disagreement_scale: 0.02}}
+  # reference: the teacher when thinking is free
+  - eval: {name: tc-free, checkpoints: ["teacher@10"], names: [teacher-K10-no-latency], variant: time-critical,
            latency: none, episodes: "${episodes}", workers: "${workers}"}
-  - report: {name: report, results: [tc, tc-v, tc-ref], title: "Table 5.5: time-critical push (5 s)"}
+  - eval: {name: tc-rtx-sync, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
+           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: sync,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-async, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
+           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-rtc, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
+           names: [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-cpu-sync, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
+           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,
+           episodes: "${cpu_episodes}", workers: "${workers}"}
+  - eval: {name: tc-cpu-async, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
+           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: async,
+           episodes: "${cpu_episodes}", workers: "${workers}"}
+  - eval: {name: tc-cpu-rtc, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
+           names: [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc,
+           episodes: "${cpu_episodes}", workers: "${workers}"}
+  - report: {name: report, results: [tc-rtx-sync, tc-rtx-async, tc-rtx-rtc, tc-free],
+             title: "Table 5.5: time-critical push (5 s), rtx3080-seed latency profile"}

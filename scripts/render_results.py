@@ -201,6 +201,74 @@ def _failures(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _paired(a: dict, b: dict) -> float:
+    """Exact McNemar p of two policies of one results file on the same episodes."""
+    from dpkit.stats import mcnemar_p
+    x, y = a["episode_success"], b["episode_success"]
+    return mcnemar_p(sum(1 for i, j in zip(x, y) if i > j), sum(1 for i, j in zip(x, y) if j > i))
+
+
+def _cell(r: dict | None, ref: dict | None = None) -> str:
+    if r is None:
+        return "—"
+    lo, hi = r["ci95"]
+    out = f"{_pct(r['success_rate'])} [{_pct(lo)}, {_pct(hi)}]"
+    return out + (f" (p {_p(_paired(ref, r))})" if ref is not None else "")
+
+
+def table_5_5(root: Path) -> str:
+    """Issue 29's Table 5.5: every policy under each latency profile and execution mode (one
+    training), p = exact McNemar against sync on the same episodes; then the issue's goals."""
+    d = _load(root, "table-5.5-small.json")
+    ev = {name: {p["name"]: p for p in e["policies"]} for name, e in d["evaluations"].items()}
+    free = ev.get("tc-free", {}).get("teacher-K10-no-latency")
+    lines = []
+    for prof, label in (("rtx", "`rtx3080-seed` profile"), ("cpu", "this machine's profile (2-core CPU)")):
+        sync, asy, rtc = (ev.get(f"tc-{prof}-{m}", {}) for m in ("sync", "async", "rtc"))
+        if not sync:
+            continue
+        n = d["evaluations"][f"tc-{prof}-sync"]["episodes"]
+        lines += [f"**{label}**, {n} episodes:", "",
+                  "| policy | charged per call [ms] | sync | async (p vs sync) | rtc (p vs sync) |",
+                  "|---|---|---|---|---|"]
+        for name, r in sync.items():
+            sim = (r.get("sim_latency_ms") or {}).get("mean")
+            one_step = name.endswith("1-step") or name in ("teacher-K1", "consistency-1")
+            rtc_cell = ("= async (1 step)" if one_step else "= async (not guidable)") if name not in rtc \
+                else _cell(rtc[name], r)
+            lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} | "
+                         f"{_cell(asy.get(name), r)} | {rtc_cell} |")
+        lines.append("")
+    if free:
+        lines += [f"Reference: the teacher at K = 10 when thinking is free (no latency): {_cell(free)}.", ""]
+    rs, ra, rr = (ev.get(f"tc-rtx-{m}", {}) for m in ("sync", "async", "rtc"))
+    if rs:
+        def rate(table, name):
+            return table[name]["success_rate"] if name in table else float("nan")
+
+        def best(names):
+            cand = [(max(rate(rs, nm), rate(ra, nm)), nm) for nm in names if nm in rs]
+            return max(cand)
+        one, one_name = best(["dest3-1-step", "student-1-step", "consistency-1"])
+        two, two_name = best(["dest3-2-steps", "student-2-steps"])
+        t_sync, t_best = rate(rs, "teacher-K10"), max(rate(ra, "teacher-K10"), rate(rr, "teacher-K10"))
+        s_gain = rate(ra, "student-1-step") - rate(rs, "student-1-step")
+        fixed, fixed_name = max((max(rate(rs, nm), rate(ra, nm)), nm) for nm in rs if nm.startswith("teacher-K"))
+        adapt, adapt_name = max((max(rate(rs, nm), rate(ra, nm)), nm) for nm in rs if nm.startswith("adaptive"))
+        goals = [("best 1-step student ≥ 53 %", one >= 0.53, f"{one_name} {_pct(one)} %"),
+                 ("best 2-step student ≥ 57.7 %", two >= 0.577, f"{two_name} {_pct(two)} %"),
+                 ("the K = 10 teacher drops once its latency is charged", free is not None and
+                  t_sync < free["success_rate"], f"{_pct(free['success_rate']) if free else '—'} → {_pct(t_sync)} %"),
+                 ("async/rtc beat sync by ≥ 5 points for the K = 10 teacher", t_best - t_sync >= 0.05,
+                  f"{100 * (t_best - t_sync):+.1f} points"),
+                 ("async loses ≤ 1 point for the 1-step student", s_gain >= -0.01, f"{100 * s_gain:+.1f} points"),
+                 ("adaptive beats the best fixed K by ≥ 3 points", adapt - fixed >= 0.03,
+                  f"{adapt_name} {_pct(adapt)} vs {fixed_name} {_pct(fixed)} %")]
+        lines.append("Goals (`rtx3080-seed`, best of sync and async where a policy has both): "
+                     + "; ".join(f"{w}: **{'met' if ok else 'missed'}** ({fig})" for w, ok, fig in goals) + ".")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -211,7 +279,8 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "cube-size": cube_size,
              "distill-rgb": distill_rgb,
              "colour-shift-3seed": colour_shift,
-             "state-goal-failures": failures("state_goal_failures.json")}
+             "state-goal-failures": failures("state_goal_failures.json"),
+             "table-5.5": table_5_5}
 
 
 def docs(root: Path) -> list[Path]:

@@ -29,7 +29,10 @@ def test_version1_checkpoint_gives_the_actions_it_gave_when_written(name):
     for call in want["calls"]:
         gens = [torch.Generator().manual_seed(s) for s in EXPECTED["noise_seeds"]]
         got = policy.predict_chunk(obs, steps=call["steps"], generators=gens, sampler=call["sampler"])
-        np.testing.assert_allclose(got, np.asarray(call["actions"]), rtol=0, atol=1e-6,
+        # float32 kernels round differently on other CPUs (AVX2 / AVX-512): dpmsolver's 3 steps
+        # of this untrained net reach ~2000 and moved by 1.2e-3 on another machine; other
+        # noise, a layout, sampler or step change moves the actions by ~0.1-1 (scale ~0.8)
+        np.testing.assert_allclose(got, np.asarray(call["actions"]), rtol=2e-4, atol=1e-5,
                                    err_msg=f"{name} {call['sampler']} {call['steps']}")
 
 

@@ -6,7 +6,8 @@ import pytest
 
 from dpkit import steps
 from dpkit.cli.main import COMMANDS
-from dpkit.config import DpkitError
+from dpkit.config import DpkitError, parse_args, to_dict
+from dpkit.record.recorder import RecordConfig
 
 
 def test_every_command_is_a_step_and_every_recipe_step_a_command():
@@ -36,3 +37,18 @@ def test_train_step_takes_the_aliases_and_the_preset():
     assert tiny.policy.unet.down_dims == (32, 64, 128) and tiny.train.lr == 1e-3
     with pytest.raises(DpkitError, match="unknown step kind"):
         steps.build_config("info", {})
+
+
+def test_recipe_time_critical_variant_sets_the_env_like_the_cli():
+    # a recipe's `variant: time-critical` once left the push env's defaults in place
+    from dpkit.cli import record as cli_record
+    cfg = steps.build_config("record", {"out": "x.zarr", "variant": "time-critical", "episodes": 3})
+    assert (cfg.expert, cfg.env.time_limit_s, cfg.env.action_mode) == ("fast", 5.0, "joints")
+    cli = parse_args(RecordConfig, ["--out", "x.zarr", "--variant", "time-critical", "--episodes", "3"],
+                     build=cli_record.build)
+    assert to_dict(cli) == to_dict(cfg)
+    mine = steps.build_config("record", {"out": "x.zarr", "variant": "time-critical",
+                                         "env": {"action_mode": "ee_rel"}})
+    assert (mine.expert, mine.env.time_limit_s, mine.env.action_mode) == ("fast", 5.0, "ee_rel")
+    push = steps.build_config("record", {"out": "x.zarr"})
+    assert push.env.time_limit_s != 5.0 and push.expert == "smooth"

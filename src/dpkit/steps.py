@@ -36,7 +36,8 @@ class Step:
 
 STEPS: dict[str, Step] = {
     "record": Step("run demonstrations (scripted expert or teleop) into a zarr store",
-                   "dpkit.record.recorder:RecordConfig", "dpkit.record.recorder:record", store=True),
+                   "dpkit.record.recorder:RecordConfig", "dpkit.record.recorder:record",
+                   build="dpkit.record.recorder:record_config", store=True),
     "record-gym": Step("record a scripted expert in any gymnasium env into a zarr store"),
     "info": Step("episodes, steps, keys and recording settings of a store"),
     "view": Step("replay a recorded demonstration to a video, its quality scores overlaid"),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from dpkit.record.recorder import TIME_CRITICAL_BASE, RecordConfig, record
+from dpkit.record.recorder import RecordConfig, record, record_config
 
 Config = RecordConfig
 USAGE = "--out DATA.zarr [--expert smooth|grid|fast|teleop-sliders|teleop-mouse] [--episodes N] " \
@@ -12,12 +12,7 @@ USAGE = "--out DATA.zarr [--expert smooth|grid|fast|teleop-sliders|teleop-mouse]
         "[--vary SET|KEY=VALUE[,...]]"
 
 
-def base(argv: list[str]) -> dict | None:
-    """``--variant time-critical`` switches the env defaults to time-critical task (docs/design.md)."""
-    joined = " ".join(argv)
-    if "--variant time-critical" in joined or "--variant=time-critical" in joined:
-        return TIME_CRITICAL_BASE
-    return None
+build = record_config     # --variant time-critical: the variant's expert and env defaults below the given values
 
 
 def run(cfg: RecordConfig) -> int:

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dpkit.config import DpkitError, check_seed, check_workers, from_dict, to_dict
+from dpkit.config import DpkitError, check_seed, check_workers, from_dict, merge, to_dict
 from dpkit.envs.config import PushCubeConfig
 from dpkit.stats import wilson_interval
 from dpkit.provenance import versions
@@ -69,6 +69,15 @@ class RecordConfig:
         if self.vary:
             self.env.vary = tuple(self.vary)
         self.env.validate()
+
+
+def record_config(values: dict) -> RecordConfig:
+    """The record config of a mapping (a recipe step, the quickstart): with ``variant:
+    time-critical`` the variant's expert and env defaults (TIME_CRITICAL_BASE) lie below
+    the given values, as ``dpkit record --variant time-critical`` puts them."""
+    if values.get("variant") == "time-critical":
+        values = merge(TIME_CRITICAL_BASE, values)
+    return from_dict(RecordConfig, values)
 
 
 def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
