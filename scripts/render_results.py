@@ -26,7 +26,7 @@ from pathlib import Path
 from dpkit.stats import wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCK = re.compile(r"(<!-- render: ([a-z0-9-]+) -->\n)(.*?)(<!-- /render -->)", re.S)
+BLOCK = re.compile(r"(<!-- render: ([a-z0-9.-]+) -->\n)(.*?)(<!-- /render -->)", re.S)
 
 
 def _pct(x: float) -> str:
