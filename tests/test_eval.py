@@ -2,7 +2,9 @@
 
 import json
 
+import numpy as np
 import pytest
+import torch
 
 from conftest import load_repo_script, run_cli
 from dpkit.eval.config import EvalConfig
@@ -110,7 +112,20 @@ def test_eval_with_another_sampler_records_it(tiny_policy, tmp_path, capsys):
     assert _episodes(tmp_path / "w0", p["name"]) == _episodes(tmp_path / "cli", p["name"])
     default = _eval(tiny_policy, tmp_path / "own", workers=0, episodes=2)["policies"][0]
     assert default["sampler"] == own
-    assert _episodes(tmp_path / "own", p["name"]) != _episodes(tmp_path / "cli", p["name"])
+    # the other sampler really samples otherwise -- at 3 steps: at 2, DPM-Solver++ of an x0-policy
+    # takes two first-order steps, which are DDIM's (the episodes above then differ only by float
+    # rounding, which made a comparison of them pass on one CPU and fail on another)
+    from dpkit.factory import load_policy
+    policy = load_policy(tiny_policy)
+    from dpkit.envs.push_cube import PushCubeEnv
+    env = PushCubeEnv()
+    frame, _ = env.reset(seed=3)
+    env.close()
+    obs = {k: np.repeat(np.asarray(frame[k], np.float32)[None, None], policy.n_obs_steps, axis=1)
+           for k in policy.obs_keys}
+    chunks = [policy.predict_chunk(obs, steps=3, generators=[torch.Generator().manual_seed(0)], sampler=s)
+              for s in (own, other)]
+    assert not np.allclose(chunks[0], chunks[1])
     with pytest.raises(Exception, match="sampler="):        # other samples: not the same episodes
         _eval(tiny_policy, tmp_path / "cli", workers=0, episodes=2)
     code, _, err = run_cli(["eval", str(tiny_policy), "--sampler", "nope", "--out", str(tmp_path / "x")], capsys)
