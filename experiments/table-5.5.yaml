@@ -15,21 +15,23 @@
 # exactly; the adaptive wrapper runs rtc as async -- docs/realtime.md).
 # Deviations from the seed, on purpose: dpkit's default recipe (relative EE actions, x0 prediction,
 # tiny state U-Net), where the seed recorded joint angles and trained a 63 M image policy; one
-# training seed (issue 31 asks for three).
+# training seed (issue 31 asks for three); another: --set seed=1 --out runs/table-5.5-small-seed1
+# (the same demonstrations and evaluation episodes; published as table-5.5-small-seed1.json).
 name: table-5.5
 sizes:
-  small: {unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, episodes: 500, cpu_episodes: 200,
+  small: {seed: 0, unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, episodes: 500, cpu_episodes: 200,
           workers: 2, epochs_scale: 0.1, cpu_profile: benchmarks/results/latency_profile_cpu_tiny_state.json}
-  full:  {unet_dims: [256, 512, 1024], demos: 400, preset: chi2023, train_steps: 200000, episodes: 1000, cpu_episodes: 1000,
+  full:  {seed: 0, unet_dims: [256, 512, 1024], demos: 400, preset: chi2023, train_steps: 200000, episodes: 1000, cpu_episodes: 1000,
           workers: 8, epochs_scale: 1.0, cpu_profile: benchmarks/results/latency_profile_cpu_tiny_state.json}
 steps:
   - record: {name: demos, variant: time-critical, expert: fast, env: {action_mode: ee_rel}, episodes: "${demos}",
              seed: 0, workers: "${workers}"}
-  - train: {name: teacher, data: demos, preset: "${preset}", obs: [state], seed: 0,
+  - train: {name: teacher, data: demos, preset: "${preset}", obs: [state], seed: "${seed}",
             policy: {unet: {down_dims: "${unet_dims}"}}, train: {steps: "${train_steps}"}}
-  - distill: {name: dest3, teacher: teacher, config: distill-progressive-seed.yaml, epochs_scale: "${epochs_scale}"}
-  - distill: {name: student, teacher: teacher, epochs_scale: "${epochs_scale}"}
-  - distill: {name: cd, teacher: teacher, config: distill-consistency.yaml, epochs_scale: "${epochs_scale}"}
+  - distill: {name: dest3, teacher: teacher, config: distill-progressive-seed.yaml, epochs_scale: "${epochs_scale}",
+              seed: "${seed}"}
+  - distill: {name: student, teacher: teacher, epochs_scale: "${epochs_scale}", seed: "${seed}"}
+  - distill: {name: cd, teacher: teacher, config: distill-consistency.yaml, epochs_scale: "${epochs_scale}", seed: "${seed}"}
   - adapt: {name: cov, policy: teacher, adaptive: {source: coverage, base_steps: 2, max_steps: 10}}
   - adapt: {name: conf, policy: teacher, prober: student,
             adaptive: {source: confidence, base_steps: 2, max_steps: 10, probes: 2, probe_steps: 1,

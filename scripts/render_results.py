@@ -221,6 +221,11 @@ def table_5_5(root: Path) -> str:
     training), p = exact McNemar against sync on the same episodes; then the issue's goals."""
     d = _load(root, "table-5.5-small.json")
     ev = {name: {p["name"]: p for p in e["policies"]} for name, e in d["evaluations"].items()}
+    # other training seeds (``--set seed=N``): their sync rows under the seed's profile
+    others = {int(f.stem.rsplit("seed", 1)[1]): json.loads(f.read_text())
+              for f in sorted((root / "benchmarks" / "results").glob("table-5.5-small-seed*.json"))}
+    other_sync = {s: {p["name"]: p for p in o["evaluations"].get("tc-rtx-sync", {}).get("policies", [])}
+                  for s, o in others.items()}
     free = ev.get("tc-free", {}).get("teacher-K10-no-latency")
     lines = []
     for prof, label in (("rtx", "`rtx3080-seed` profile"), ("cpu", "this machine's profile (2-core CPU)")):
@@ -228,15 +233,25 @@ def table_5_5(root: Path) -> str:
         if not sync:
             continue
         n = d["evaluations"][f"tc-{prof}-sync"]["episodes"]
-        lines += [f"**{label}**, {n} episodes:", "",
-                  "| policy | charged per call [ms] | sync | async (p vs sync) | rtc (p vs sync) |",
-                  "|---|---|---|---|---|"]
+        extra = sorted(other_sync) if prof == "rtx" else []
+        head = "".join(f" sync, training seed {s} |" for s in extra) + (" sync, mean ± sd of seeds |" if extra else "")
+        lines += [f"**{label}**, {n} episodes (training seed 0{''.join(f', {s}' for s in extra)}):", "",
+                  f"| policy | charged per call [ms] | sync |{head} async (p vs sync) | rtc (p vs sync) |",
+                  "|---|---|---|" + "---|" * (len(extra) + bool(extra)) + "---|---|"]
         for name, r in sync.items():
             sim = (r.get("sim_latency_ms") or {}).get("mean")
             one_step = name.endswith("1-step") or name in ("teacher-K1", "consistency-1")
             rtc_cell = ("= async (1 step)" if one_step else "= async (not guidable)") if name not in rtc \
                 else _cell(rtc[name], r)
-            lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} | "
+            more = ""
+            if extra:
+                rates = [r["success_rate"]] + [other_sync[s][name]["success_rate"] for s in extra
+                                               if name in other_sync[s]]
+                more = "".join(f" {_cell(other_sync[s].get(name))} |" for s in extra)
+                sd = (sum((x - sum(rates) / len(rates)) ** 2 for x in rates) / (len(rates) - 1)) ** 0.5 \
+                    if len(rates) > 1 else None
+                more += f" {_mean_sd({'mean': sum(rates) / len(rates), 'sd': sd})} ({len(rates)}) |"
+            lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} |{more} "
                          f"{_cell(asy.get(name), r)} | {rtc_cell} |")
         lines.append("")
     if free:

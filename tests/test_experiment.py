@@ -168,3 +168,25 @@ def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
     assert page.count("<video") == 2
     assert "<h3>teacher-k10</h3>" in page and "<h3>student</h3>" in page
     assert len(list((out / "report" / "videos").rglob("*.mp4"))) == 2
+
+
+def test_table_5_5_recipe_is_time_critical_and_set_overrides_the_training_seed(tmp_path):
+    from pathlib import Path
+    from dpkit.results import write_results
+    recipe = Path(__file__).resolve().parents[1] / "experiments" / "table-5.5.yaml"
+    runner = Runner(ExperimentConfig(recipe=str(recipe), size="small", dry_run=True, set=["seed=1"]))
+    cfg = {s["name"]: s["config"] for s in runner.run()["steps"]}
+    demos = cfg["demos"]
+    assert (demos.expert, demos.env.time_limit_s, demos.env.action_mode, demos.seed) == ("fast", 5.0, "ee_rel", 0)
+    assert cfg["teacher"].seed == 1 and cfg["student"].seed == 1 and cfg["dest3"].chain[0] == 100
+    ev = cfg["tc-rtx-async"]
+    assert (ev.variant, ev.latency, ev.latency_profile, ev.execution) == ("time-critical", "profile", "rtx3080-seed",
+                                                                          "async")
+    assert cfg["tc-cpu-sync"].latency_profile.endswith("latency_profile_cpu_tiny_state.json")
+    with pytest.raises(DpkitError, match="--set speed=2: expected KEY=VALUE with KEY a variable"):
+        Runner(ExperimentConfig(recipe=str(recipe), size="small", set=["speed=2"]))
+    with pytest.raises(DpkitError, match="--set seed: expected"):
+        Runner(ExperimentConfig(recipe=str(recipe), size="small", set=["seed"]))
+    write_results(tmp_path, "table-5.5", "small", {}, {}, {}, publish=str(tmp_path / "pub"),
+                  stem="table-5.5-small-seed1")
+    assert (tmp_path / "pub" / "table-5.5-small-seed1.json").is_file()

@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import re
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -54,6 +54,8 @@ class ExperimentConfig:
     until: str = ""           # run every step up to and including this one
     dry_run: bool = False     # build and check every step's config, run nothing
     publish: str = ""         # a folder (benchmarks/results): copy OUT/results.json there as <name>-<size>.json
+    set: list[str] = field(default_factory=list)   # KEY=VALUE: override a variable of the size (--set seed=1);
+                                                   # the published file is then <name>-<size>-<key><value>.json
 
     def validate(self) -> None:
         if not self.recipe:
@@ -84,6 +86,14 @@ class Runner:
         if cfg.size not in sizes:
             raise DpkitError(f"recipe {self.path} has no size '{cfg.size}' (sizes: {', '.join(sizes) or 'none'})")
         self.vars = dict(sizes[cfg.size] or {})
+        self.overrides = {}
+        for item in cfg.set:
+            key, eq, text = str(item).partition("=")
+            if not eq or key not in self.vars:
+                raise DpkitError(f"--set {item}: expected KEY=VALUE with KEY a variable of size '{cfg.size}' "
+                                 f"(variables: {', '.join(self.vars) or 'none'})")
+            self.overrides[key] = yaml.safe_load(text)
+        self.vars.update(self.overrides)
         self.steps = substitute(doc.get("steps", []), self.vars)
         self.name = doc.get("name", self.path.stem)
         self.out = Path(cfg.out or f"runs/{self.name}-{cfg.size}")
@@ -141,7 +151,8 @@ class Runner:
             if name in (self.cfg.only, self.cfg.until):
                 break
         evals = {n: out for n, out in self.outputs.items() if self.kinds[n] == "eval"}
-        path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish)
+        stem = "-".join([self.name, self.cfg.size] + [f"{k}{v}" for k, v in self.overrides.items()])
+        path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish, stem)
         print(f"results: {path}" + (f" (published to {self.cfg.publish})" if self.cfg.publish else ""))
         return log
 

@@ -47,9 +47,9 @@ def eval_results(folder: Path) -> dict:
 
 
 def write_results(out: Path, experiment: str, size: str, variables: dict, log: dict,
-                  evals: dict[str, Path], publish: str = "") -> Path:
+                  evals: dict[str, Path], publish: str = "", stem: str = "") -> Path:
     """``out/results.json`` of an experiment (atomically); with ``publish`` also its copy
-    ``publish/<experiment>-<size>.json``. Returns the written file."""
+    ``publish/<stem>.json`` (default stem ``<experiment>-<size>``). Returns the written file."""
     from dpkit.policy.checkpoint import git_commit
     doc = {"format": FORMAT, "experiment": experiment, "size": size, "vars": variables,
            "steps": [{k: s[k] for k in ("kind", "name", "seconds", "skipped")} for s in log.get("steps", [])],
@@ -61,5 +61,5 @@ def write_results(out: Path, experiment: str, size: str, variables: dict, log: d
     if publish:
         dest = Path(publish)
         dest.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(path, dest / f"{experiment}-{size}.json")
+        shutil.copyfile(path, dest / f"{stem or f'{experiment}-{size}'}.json")
     return path
