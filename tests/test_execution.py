@@ -60,6 +60,18 @@ def test_async_keeps_moving_and_skips_the_stale_actions():
     assert p.calls == 4                  # at steps 0, 5, 10, 15: five fresh actions per call
 
 
+def test_async_and_rtc_without_latency_execute_what_sync_does():
+    # d = 0: nothing runs during a call, so nothing is stale (the time-critical Table 5.5's
+    # check of the same on 100 episodes: docs/results.md)
+    runs = {}
+    for mode in ("sync", "async", "rtc"):
+        p = Counting()
+        p.execution, p.control_dt = mode, 0.05
+        runs[mode] = _run(p, 40, 0.0)
+    assert runs["async"] == runs["sync"] == runs["rtc"]
+    assert runs["sync"][0][:9] == [(1, j) for j in range(1, 9)] + [(2, 1)]
+
+
 def test_async_holds_only_for_what_the_queue_cannot_cover():
     p = Counting()
     p.execution, p.control_dt = "async", 0.05
