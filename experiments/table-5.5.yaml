@@ -37,30 +37,31 @@ steps:
             adaptive: {source: confidence, base_steps: 2, max_steps: 10, probes: 2, probe_steps: 1,
                        disagreement_scale: 0.02}}
   # reference: the teacher when thinking is free
+# (&all / &guided name the policies once; the rtc steps take the guidable ones, K >= 2)
   - eval: {name: tc-free, checkpoints: ["teacher@10"], names: [teacher-K10-no-latency], variant: time-critical,
            latency: none, episodes: "${episodes}", workers: "${workers}"}
-  - eval: {name: tc-rtx-sync, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
-           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+  - eval: {name: tc-rtx-sync, checkpoints: &all ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
+           names: &all-names [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: sync,
            episodes: "${episodes}", workers: "${workers}"}
-  - eval: {name: tc-rtx-async, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
-           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+  - eval: {name: tc-rtx-async, checkpoints: *all,
+           names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async,
            episodes: "${episodes}", workers: "${workers}"}
-  - eval: {name: tc-rtx-rtc, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
-           names: [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
+  - eval: {name: tc-rtx-rtc, checkpoints: &guided ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
+           names: &guided-names [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc,
            episodes: "${episodes}", workers: "${workers}"}
-  - eval: {name: tc-cpu-sync, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
-           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+  - eval: {name: tc-cpu-sync, checkpoints: *all,
+           names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,
            episodes: "${cpu_episodes}", workers: "${workers}"}
-  - eval: {name: tc-cpu-async, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
-           names: [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
+  - eval: {name: tc-cpu-async, checkpoints: *all,
+           names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: async,
            episodes: "${cpu_episodes}", workers: "${workers}"}
-  - eval: {name: tc-cpu-rtc, checkpoints: ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
-           names: [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
+  - eval: {name: tc-cpu-rtc, checkpoints: *guided,
+           names: *guided-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc,
            episodes: "${cpu_episodes}", workers: "${workers}"}
   - report: {name: report, results: [tc-rtx-sync, tc-rtx-async, tc-rtx-rtc, tc-free],

@@ -20,10 +20,11 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import statistics
 import sys
 from pathlib import Path
 
-from dpkit.stats import wilson_interval
+from dpkit.stats import paired_comparison, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = re.compile(r"(<!-- render: ([a-z0-9.-]+) -->\n)(.*?)(<!-- /render -->)", re.S)
@@ -203,9 +204,8 @@ def _failures(d: dict) -> str:
 
 def _paired(a: dict, b: dict) -> float:
     """Exact McNemar p of two policies of one results file on the same episodes."""
-    from dpkit.stats import mcnemar_p
-    x, y = a["episode_success"], b["episode_success"]
-    return mcnemar_p(sum(1 for i, j in zip(x, y) if i > j), sum(1 for i, j in zip(x, y) if j > i))
+    x, y = ({i: c == "1" for i, c in enumerate(r["episode_success"])} for r in (a, b))
+    return paired_comparison(x, y)["p_value"]
 
 
 def _cell(r: dict | None, ref: dict | None = None) -> str:
@@ -240,17 +240,15 @@ def table_5_5(root: Path) -> str:
                   "|---|---|---|" + "---|" * (len(extra) + bool(extra)) + "---|---|"]
         for name, r in sync.items():
             sim = (r.get("sim_latency_ms") or {}).get("mean")
-            one_step = name.endswith("1-step") or name in ("teacher-K1", "consistency-1")
-            rtc_cell = ("= async (1 step)" if one_step else "= async (not guidable)") if name not in rtc \
-                else _cell(rtc[name], r)
+            rtc_cell = _cell(rtc[name], r) if name in rtc else \
+                "= async (not guidable)" if r["kind"] == "adaptive" else "= async (1 step)"
             more = ""
             if extra:
                 rates = [r["success_rate"]] + [other_sync[s][name]["success_rate"] for s in extra
                                                if name in other_sync[s]]
                 more = "".join(f" {_cell(other_sync[s].get(name))} |" for s in extra)
-                sd = (sum((x - sum(rates) / len(rates)) ** 2 for x in rates) / (len(rates) - 1)) ** 0.5 \
-                    if len(rates) > 1 else None
-                more += f" {_mean_sd({'mean': sum(rates) / len(rates), 'sd': sd})} ({len(rates)}) |"
+                sd = statistics.stdev(rates) if len(rates) > 1 else None
+                more += f" {_mean_sd({'mean': statistics.mean(rates), 'sd': sd})} ({len(rates)}) |"
             lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} |{more} "
                          f"{_cell(asy.get(name), r)} | {rtc_cell} |")
         lines.append("")
