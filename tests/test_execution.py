@@ -72,6 +72,22 @@ def test_async_and_rtc_without_latency_execute_what_sync_does():
     assert runs["sync"][0][:9] == [(1, j) for j in range(1, 9)] + [(2, 1)]
 
 
+def test_reanchor_corrects_the_first_fresh_action_by_planned_minus_executed():
+    plain, fixed = Counting(), Counting()
+    for p in (plain, fixed):
+        p.execution, p.control_dt = "async", 0.05
+    fixed.reanchor = True
+    a_plain, _ = _run(plain, 14, 0.12)
+    a_fixed, _ = _run(fixed, 14, 0.12)
+    # call 2 planned (2,1) + (2,2) + (2,3) = (6, 6) for the steps of the call; (1,6) + (1,7) + (1,8)
+    # = (3, 21) ran instead: its first fresh action (2,4) becomes (2,4) + (3, -15)
+    assert a_plain[8] == (2, 4) and a_fixed[8] == (5, -11)
+    assert a_fixed[:8] == a_plain[:8] and a_fixed[9:13] == a_plain[9:13]   # nothing else changes
+    sync = Counting()
+    sync.reanchor = True                                # sync has no seam: nothing to correct
+    assert _run(sync, 16, 0.12)[0] == _run(Counting(), 16, 0.12)[0]
+
+
 def test_async_holds_only_for_what_the_queue_cannot_cover():
     p = Counting()
     p.execution, p.control_dt = "async", 0.05
@@ -126,6 +142,7 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
         assert code == 0, err
         pol = json.loads((tmp_path / mode / "summary.json").read_text())["policies"][0]
         assert pol["execution"] == mode
+        assert pol["reanchor"] is (mode != "sync")             # relative EE actions: the seam corrected
         assert pol["sim_latency_ms"]["mean"] > 0               # every call charged by the profile
         held[mode] = pol["held_s"]
     assert held["async"] < held["sync"] and held["rtc"] < held["sync"]

@@ -60,6 +60,9 @@ class EvalConfig:
     # how a chunk meets the clock: sync (hold while thinking) | async (keep moving, skip stale
     # actions) | rtc (async, the next chunk inpainted on the committed actions): docs/realtime.md
     execution: str = "sync"
+    # async/rtc with relative EE actions: correct each new chunk's first fresh action by what
+    # it planned for the steps of the call minus what the robot executed (docs/realtime.md)
+    reanchor: bool = True
     plots: bool = True
     # Videos (dpkit.eval.video): the first N episodes of each policy, or with videos_of
     # "failures" its first N failures, to OUT/<policy>/videos/episode-XXXX.mp4 (+ .png poster).

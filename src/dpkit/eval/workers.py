@@ -57,14 +57,18 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
             return
         gid, episodes, keep, spec, execution = task
         film = {"video": make_hook(spec)} if spec else {}      # dpkit.eval.video: --videos
-        if execution != "sync":
-            film["execution"] = execution
+        film.update(_execution(*execution))
         for res in run_group(policy, envs, episodes, steps=steps, keep_trajectory=keep, **film):
             if crash_on >= 0 and res["episode"] == crash_on and not Path(marker).exists():
                 Path(marker).write_text("crashed")
                 os._exit(3)
             results.put(("episode", wid, gid, res))
         results.put(("group_done", wid, gid, None))
+
+
+def _execution(execution: str, reanchor: bool) -> dict:
+    """The rollout's execution arguments (none for sync: gymnasium envs run sync only)."""
+    return {} if execution == "sync" else {"execution": execution, "reanchor": bool(reanchor)}
 
 
 def _batch1_latency(policy, env, steps, n: int = 20) -> dict:
@@ -121,8 +125,7 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     spec = video_spec(cfg, entry, env_cfg)
     for gid, episodes in groups:
         film = {"video": make_hook(spec)} if spec else {}
-        if cfg.execution != "sync":
-            film["execution"] = cfg.execution
+        film.update(_execution(cfg.execution, cfg.reanchor))
         for res in run_group(policy, envs, episodes, steps=entry.steps, keep_trajectory=cfg.trajectories, **film):
             on_result(res)
     for e in envs:
@@ -158,7 +161,7 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
         if pending:
             gid, eps = pending.pop(0)
             w.group = gid
-            w.tasks.put((gid, eps, cfg.trajectories, spec, cfg.execution))
+            w.tasks.put((gid, eps, cfg.trajectories, spec, (cfg.execution, cfg.reanchor)))
         else:
             w.group = None
             w.tasks.put(None)

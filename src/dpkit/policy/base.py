@@ -22,6 +22,15 @@ How a chunk meets the clock (``execution``, docs/realtime.md):
     real-time chunking: as ``async``, and the new chunk is generated with the actions
     that will still be executed during the call held fixed and the rest of the old
     plan as a soft target (training-free inpainting, :mod:`dpkit.policy.guidance`).
+
+``reanchor`` (async and rtc, relative EE actions only; the rollout sets it)
+    a relative action moves the arm from wherever it is, so a new chunk's actions assume
+    that its own actions for the steps of the call were executed; the robot executed the
+    old chunk's instead. The first fresh action is corrected by the difference (what the
+    new chunk planned for those steps minus what was executed), so the chunk's path goes on
+    from the place it planned; without it the offset stays for the whole chunk (the seam
+    that made ``async`` lose to ``sync``, docs/realtime.md). Under ``rtc`` the committed
+    positions of the new chunk are the executed actions already, so nothing is corrected.
 """
 
 from __future__ import annotations
@@ -49,6 +58,7 @@ class Policy:
     execution: str = "sync"          # sync | async | rtc (see the module docstring)
     control_dt: float = 0.05         # seconds per env step (the rollout sets it from the env)
     supports_guidance: bool = False  # predict_chunk takes guide= (rtc); others run rtc as async
+    reanchor: bool = False           # correct the seam of relative actions (module docstring)
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -163,6 +173,8 @@ class Policy:
         first = min(start + keep, len(chunk) - 1)     # the new chunk's first fresh action
         last = min(len(chunk), max(start + self.n_action_steps, first + delay + 1))
         acts = list(chunk[first:last])
+        if self.reanchor and keep:     # the new chunk planned chunk[start:first]; old[:keep] ran instead
+            acts[0] = acts[0] + (np.sum(chunk[start:first], axis=0) - np.sum(old[:keep], axis=0))
         self._queue[i] = deque(old[:keep] + acts)
         self._waits[i] = deque(old_waits[:keep] + [wait] + [0.0] * (len(acts) - 1))
         self._plan[i] = list(chunk[last:])
