@@ -52,6 +52,17 @@ steps:
            names: &guided-names [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc,
            episodes: "${episodes}", workers: "${workers}"}
+  # dpkit up to stop 38, on the same episodes (training seed 0: the later seeds stop at tc-rtx-rtc):
+  # async without the seam correction of relative actions, and rtc with it off and the committed
+  # positions of the finished chunk set to their targets (docs/realtime.md)
+  - eval: {name: tc-rtx-async-plain, checkpoints: ["teacher@10", "teacher@2", student, "student/steps-2"],
+           names: [teacher-K10, teacher-K2, student-1-step, student-2-steps],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, reanchor: false,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-rtc-plain, checkpoints: ["teacher@10", "teacher@2", "student/steps-2"],
+           names: [teacher-K10, teacher-K2, student-2-steps],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, reanchor: false,
+           rtc_finish: committed, episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-sync, checkpoints: *all,
            names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,

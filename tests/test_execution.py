@@ -110,6 +110,7 @@ def test_rtc_hands_the_committed_actions_to_the_sampler():
     assert t[1:4].tolist() == [[1, 6], [1, 7], [1, 8]]
     assert t[4].tolist() == [1, 9] and 0 < w[4] < 1 and w[4] >= w[5] >= w[-1]   # the old plan, soft
     assert np.isnan(t[0]).all() and w[0] == 0
+    assert g["finish"] == "none"                     # the finished chunk left as the network made it
 
 
 def test_guided_sampling_follows_the_targets_and_is_a_no_op_at_zero_weight(tiny_policy, env):
@@ -123,10 +124,17 @@ def test_guided_sampling_follows_the_targets_and_is_a_no_op_at_zero_weight(tiny_
     zero = policy.predict_chunk(obs, steps=4, generators=gens(),
                                 guide={"targets": targets, "weights": np.zeros((1, 16), np.float32)})
     np.testing.assert_array_equal(free, zero)
+    ones = np.ones((1, 16), np.float32)
     for sampler in ("ddim", "ddim_grid", "consistency", "ddpm"):
+        # every sampler hands its finished chunk to the guide ("committed": set to the targets) ...
         full = policy.predict_chunk(obs, steps=2, generators=gens(), sampler=sampler,
-                                    guide={"targets": targets, "weights": np.ones((1, 16), np.float32)})
+                                    guide={"targets": targets, "weights": ones, "finish": "committed"})
         np.testing.assert_allclose(full, targets, atol=1e-5)
+        # ... and by default leaves it as the network made it from the pulled samples
+        own = policy.predict_chunk(obs, steps=2, generators=gens(), sampler=sampler,
+                                   guide={"targets": targets, "weights": ones})
+        plain = policy.predict_chunk(obs, steps=2, generators=gens(), sampler=sampler)
+        assert not np.allclose(own, targets, atol=1e-5) and not np.array_equal(own, plain)
 
 
 @pytest.mark.slow
@@ -149,3 +157,6 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "1", "--execution", "later",
                             "--out", str(tmp_path / "bad")], capsys)
     assert code == 2 and "unknown execution 'later'" in err
+    code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "1", "--execution", "rtc", "--rtc_finish", "half",
+                            "--out", str(tmp_path / "bad2")], capsys)
+    assert code == 2 and "unknown rtc_finish 'half'" in err

@@ -63,6 +63,9 @@ class EvalConfig:
     # async/rtc with relative EE actions: correct each new chunk's first fresh action by what
     # it planned for the steps of the call minus what the robot executed (docs/realtime.md)
     reanchor: bool = True
+    # rtc: the finished chunk as the network made it (none), its committed positions set to
+    # the executed actions (committed: dpkit up to stop 38), or blended by weight (all)
+    rtc_finish: str = "none"
     plots: bool = True
     # Videos (dpkit.eval.video): the first N episodes of each policy, or with videos_of
     # "failures" its first N failures, to OUT/<policy>/videos/episode-XXXX.mp4 (+ .png poster).
@@ -105,8 +108,12 @@ class EvalConfig:
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
         from dpkit.policy.base import EXECUTIONS
+        from dpkit.policy.guidance import Guide
+        RTC_FINISHES = Guide.FINISHES
         if self.execution not in EXECUTIONS:
             raise DpkitError(f"unknown execution '{self.execution}' (known: {', '.join(EXECUTIONS)})")
+        if self.rtc_finish not in RTC_FINISHES:
+            raise DpkitError(f"unknown rtc_finish '{self.rtc_finish}' (known: {', '.join(RTC_FINISHES)})")
         from dpkit.eval.video import check_options
         check_options(self.videos, self.videos_of, self.video_size, self.video_every)
         if self.crash_episode < -1:

@@ -75,6 +75,7 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
                 "fixed_latency_s": env_cfg.fixed_latency_s,
                 "latency_profile": getattr(env_cfg, "latency_profile", None), "max_steps": env_cfg.max_steps},
         "execution": cfg.execution,
+        "rtc_finish": cfg.rtc_finish if cfg.execution == "rtc" else None,
         "reanchor": bool(cfg.reanchor) and cfg.execution != "sync" and getattr(env_cfg, "action_mode", None) == "ee_rel",
         "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
         # simulated seconds per call (time-critical runs; none when calls cost the clock nothing)

@@ -57,7 +57,7 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
             return
         gid, episodes, keep, spec, execution = task
         film = {"video": make_hook(spec)} if spec else {}      # dpkit.eval.video: --videos
-        film.update(_execution(*execution))
+        film.update(execution)
         for res in run_group(policy, envs, episodes, steps=steps, keep_trajectory=keep, **film):
             if crash_on >= 0 and res["episode"] == crash_on and not Path(marker).exists():
                 Path(marker).write_text("crashed")
@@ -66,9 +66,11 @@ def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, ac
         results.put(("group_done", wid, gid, None))
 
 
-def _execution(execution: str, reanchor: bool) -> dict:
+def _execution(cfg: EvalConfig) -> dict:
     """The rollout's execution arguments (none for sync: gymnasium envs run sync only)."""
-    return {} if execution == "sync" else {"execution": execution, "reanchor": bool(reanchor)}
+    if cfg.execution == "sync":
+        return {}
+    return {"execution": cfg.execution, "reanchor": bool(cfg.reanchor), "rtc_finish": cfg.rtc_finish}
 
 
 def _batch1_latency(policy, env, steps, n: int = 20) -> dict:
@@ -125,7 +127,7 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     spec = video_spec(cfg, entry, env_cfg)
     for gid, episodes in groups:
         film = {"video": make_hook(spec)} if spec else {}
-        film.update(_execution(cfg.execution, cfg.reanchor))
+        film.update(_execution(cfg))
         for res in run_group(policy, envs, episodes, steps=entry.steps, keep_trajectory=cfg.trajectories, **film):
             on_result(res)
     for e in envs:
@@ -161,7 +163,7 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
         if pending:
             gid, eps = pending.pop(0)
             w.group = gid
-            w.tasks.put((gid, eps, cfg.trajectories, spec, (cfg.execution, cfg.reanchor)))
+            w.tasks.put((gid, eps, cfg.trajectories, spec, _execution(cfg)))
         else:
             w.group = None
             w.tasks.put(None)

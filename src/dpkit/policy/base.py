@@ -29,8 +29,8 @@ How a chunk meets the clock (``execution``, docs/realtime.md):
     old chunk's instead. The first fresh action is corrected by the difference (what the
     new chunk planned for those steps minus what was executed), so the chunk's path goes on
     from the place it planned; without it the offset stays for the whole chunk (the seam
-    that made ``async`` lose to ``sync``, docs/realtime.md). Under ``rtc`` the committed
-    positions of the new chunk are the executed actions already, so nothing is corrected.
+    that made ``async`` lose to ``sync``, docs/realtime.md). Under ``rtc`` it is computed
+    the same way, from what the guided network made of the committed positions.
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ class Policy:
     control_dt: float = 0.05         # seconds per env step (the rollout sets it from the env)
     supports_guidance: bool = False  # predict_chunk takes guide= (rtc); others run rtc as async
     reanchor: bool = False           # correct the seam of relative actions (module docstring)
+    rtc_finish: str = "none"         # the finished chunk under rtc: dpkit.policy.guidance.Guide
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -199,4 +200,4 @@ class Policy:
                 else:                   # Black et al. (2025): exponential decay over the overlap
                     c = (n - j) / max(1, n - fixed + 1)
                     weights[row, start + j] = c * (math.exp(c) - 1) / (math.e - 1)
-        return {"targets": targets, "weights": weights}
+        return {"targets": targets, "weights": weights, "finish": self.rtc_finish}

@@ -82,8 +82,9 @@ class DiffusionPolicy(Policy):
     @torch.no_grad()
     def predict_chunk(self, obs_batch, steps=None, generators=None, sampler: str | None = None,
                       guide: dict | None = None) -> np.ndarray:
-        """``guide``: ``{"targets": (B, T, A) actions (NaN where free), "weights": (B, T)}``,
-        the chunk steered toward them (real-time chunking, :mod:`dpkit.policy.guidance`)."""
+        """``guide``: ``{"targets": (B, T, A) actions (NaN where free), "weights": (B, T)}``
+        (optional ``"finish"``: :class:`dpkit.policy.guidance.Guide`), the chunk steered
+        toward them (real-time chunking, :mod:`dpkit.policy.guidance`)."""
         steps = int(steps or self.default_steps)
         images, lowdim = self.prepare(obs_batch)
         cond = self.model.encode(images, lowdim)
@@ -91,7 +92,8 @@ class DiffusionPolicy(Policy):
         if guide is not None:
             targets = torch.as_tensor(np.asarray(guide["targets"], dtype=np.float32))
             g = Guide(self.normalizer.normalize(self.cfg.action_key, torch.nan_to_num(targets)),
-                      torch.as_tensor(np.asarray(guide["weights"], dtype=np.float32)))
+                      torch.as_tensor(np.asarray(guide["weights"], dtype=np.float32)),
+                      finish=guide.get("finish", "none"))
         x = self.sample(cond, steps, generators, sampler, guide=g)
         actions = self.normalizer.unnormalize(self.cfg.action_key, x)
         self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler)}

@@ -15,15 +15,18 @@ to the same level with the call's own initial noise z,
     x_t <- x_t + w * (sqrt(abar_t) * target + sqrt(1 - abar_t) * z - x_t),
 
 so the network denoises a sample whose prefix already agrees with the committed
-actions and continues it; in the finished chunk only the committed positions (w = 1)
-are set to their targets, the soft ones stay as the network made them (blending them
-as well, ``soft_finish``, made the teacher follow its stale plan: docs/realtime.md).
-It costs no network evaluation and works with every sampler (the sampler calls
-:meth:`Guide.apply` before each evaluation and :meth:`Guide.finish` at the end).
+actions and continues it. The finished chunk is left as the network made it: its
+committed positions are never executed (the queued actions are), and what the network
+planned there is what the seam correction of relative actions needs
+(:mod:`dpkit.policy.base`, ``reanchor``). ``finish`` can instead set the committed
+positions to their targets (``"committed"``: hid that plan; the K = 10 teacher 33.5 %
+against 47.5 % on 200 episodes) or blend every position by its weight (``"all"``: made
+the teacher follow its stale plan, 30 -> 14 %): docs/realtime.md. It costs no network
+evaluation and works with every sampler (the sampler calls :meth:`Guide.apply` before
+each evaluation and :meth:`Guide.finish` at the end).
 
 A **1-step student** evaluates the network once, from pure noise (abar_T ~ 0), so
-the replacement changes nothing it sees, and its committed positions are replaced by
-the queued actions anyway: for it RTC is asynchronous execution, exactly. Steering it
+the replacement changes (next to) nothing it sees: for it RTC is asynchronous execution. Steering it
 would need gradient guidance through the network (backward passes: not done here). A
 2-step student sees the pulled sample at its second evaluation.
 """
@@ -36,12 +39,16 @@ import torch
 class Guide:
     """Targets (B, T, A) in normalised action units and weights (B, T) in [0, 1]."""
 
-    def __init__(self, targets: torch.Tensor, weights: torch.Tensor, soft_finish: bool = False):
+    FINISHES = ("none", "committed", "all")
+
+    def __init__(self, targets: torch.Tensor, weights: torch.Tensor, finish: str = "none"):
+        if finish not in self.FINISHES:
+            raise ValueError(f"unknown finish '{finish}' (known: {', '.join(self.FINISHES)})")
         w = weights.to(torch.float32).clamp(0.0, 1.0)
         self.weights = w.unsqueeze(-1)
         self.targets = torch.nan_to_num(targets.to(torch.float32))
         self.noise: torch.Tensor | None = None
-        self.soft_finish = soft_finish
+        self.finish_mode = finish
 
     def apply(self, model, x: torch.Tensor, t) -> torch.Tensor:
         """The sample at timestep ``t`` (int or 0-d tensor) pulled toward the noised targets."""
@@ -52,9 +59,12 @@ class Guide:
         return x + self.weights * (known - x)
 
     def finish(self, x0: torch.Tensor) -> torch.Tensor:
-        """The finished chunk: committed positions (weight 1) set to their targets; the soft
-        ones are left to the network (``soft_finish``: blended as well)."""
-        w = self.weights if self.soft_finish else (self.weights >= 1.0).to(x0.dtype)
+        """The finished chunk: as the network made it (``none``), its committed positions
+        (weight 1) set to their targets (``committed``), or every position blended by its
+        weight (``all``)."""
+        if self.finish_mode == "none":
+            return x0
+        w = self.weights if self.finish_mode == "all" else (self.weights >= 1.0).to(x0.dtype)
         return x0 + w * (self.targets - x0)
 
 
