@@ -1,14 +1,17 @@
 """Sync vs asynchronous execution vs real-time chunking on the same seeded episodes.
 
     python benchmarks/execution_modes.py CKPT[@K] [CKPT[@K] ...] --out DIR [--episodes 200]
-        [--latency_profile rtx3080-seed] [--time_limit_s 5] [--modes sync,async,rtc]
-        [--publish benchmarks/results/execution_modes.json]
+        [--latency_profile rtx3080-seed | --fixed_latency_s S] [--time_limit_s 5]
+        [--modes sync,async,rtc[,async-plain,rtc-plain]] [--publish benchmarks/results/execution_modes.json]
 
 Every policy runs the time-critical env (``--env time-critical``) with each call charged
 by a latency profile (a + b * NFE: every policy pays for its own steps), once per
 execution mode, on the same episodes (``--seed``). Prints and writes per policy and mode
 the successes, the Wilson interval, seconds held per episode, and the exact McNemar p of
-each mode against ``sync`` on the shared episodes (docs/realtime.md).
+each mode against ``sync`` on the shared episodes (docs/realtime.md). ``async-plain`` and
+``rtc-plain`` run dpkit's execution up to stop 38: no seam correction of relative actions
+(``reanchor: false``), and rtc's committed positions set to their targets
+(``rtc_finish: committed``). ``--fixed_latency_s`` charges every call the same seconds instead.
 """
 
 from __future__ import annotations
@@ -34,11 +37,15 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--latency_profile", default="rtx3080-seed")
+    ap.add_argument("--fixed_latency_s", type=float, default=0.0)
     ap.add_argument("--time_limit_s", type=float, default=5.0)
     ap.add_argument("--modes", default="sync,async,rtc")
     ap.add_argument("--publish", type=Path)
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
+    bad = [m for m in modes if m not in ("sync", "async", "rtc", "async-plain", "rtc-plain")]
+    if bad:
+        raise SystemExit(f"error: unknown mode {bad[0]!r} (known: sync, async, rtc, async-plain, rtc-plain)")
     rows = []
     for spec in args.checkpoints:
         ckpt, _, k = spec.partition("@")
@@ -47,11 +54,15 @@ def main(argv: list[str] | None = None) -> dict:
         for mode in modes:
             out = args.out / f"{name}-{mode}"
             t0 = time.perf_counter()
+            execution, plain = mode.removesuffix("-plain"), mode.endswith("-plain")
+            latency = ({"latency": "fixed", "fixed_latency_s": args.fixed_latency_s} if args.fixed_latency_s > 0
+                       else {"latency": "profile", "latency_profile": args.latency_profile})
             s = evaluate(from_dict(EvalConfig, {
                 "checkpoints": [ckpt], "steps": [int(k)] if k else [], "out": str(out), "episodes": args.episodes,
-                "seed": args.seed, "workers": args.workers, "variant": "time-critical", "latency": "profile",
-                "latency_profile": args.latency_profile, "execution": mode, "names": [name],
-                "env_overrides": {"time_limit_s": args.time_limit_s}, "progress": False, "plots": False}))
+                "seed": args.seed, "workers": args.workers, "variant": "time-critical", **latency,
+                "execution": execution, "reanchor": not plain, "rtc_finish": "committed" if plain else "none",
+                "names": [name], "env_overrides": {"time_limit_s": args.time_limit_s}, "progress": False,
+                "plots": False}))
             pol = s["policies"][0]
             succ[mode] = episode_successes(out / name / "episodes.jsonl")
             row = {"policy": name, "checkpoint": ckpt, "steps": pol["steps"], "execution": mode,
@@ -68,7 +79,8 @@ def main(argv: list[str] | None = None) -> dict:
                   flush=True)
     result = {"what": "execution modes on the time-critical env, latency profile charged per call",
               "command": "python benchmarks/execution_modes.py " + " ".join(argv or []),
-              "latency_profile": args.latency_profile, "time_limit_s": args.time_limit_s, "seed": args.seed,
+              "latency_profile": None if args.fixed_latency_s > 0 else args.latency_profile,
+              "fixed_latency_s": args.fixed_latency_s or None, "time_limit_s": args.time_limit_s, "seed": args.seed,
               "machine": platform.machine() + " " + platform.processor(), "rows": rows}
     args.out.mkdir(parents=True, exist_ok=True)
     text = json.dumps(result, indent=1)

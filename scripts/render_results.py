@@ -217,67 +217,101 @@ def _cell(r: dict | None, ref: dict | None = None) -> str:
 
 
 def table_5_5(root: Path) -> str:
-    """Issue 29's Table 5.5: every policy under each latency profile and execution mode (one
-    training), p = exact McNemar against sync on the same episodes; then the issue's goals."""
+    """Issue 29's Table 5.5: every policy under each latency profile and execution mode for
+    training seed 0 (p = exact McNemar against sync on the same episodes), the same over every
+    training seed published (``--set seed=N``: table-5.5-small-seedN.json), then the goals, on
+    the mean over training seeds."""
     d = _load(root, "table-5.5-small.json")
-    ev = {name: {p["name"]: p for p in e["policies"]} for name, e in d["evaluations"].items()}
-    # other training seeds (``--set seed=N``): their sync rows under the seed's profile
-    others = {int(f.stem.rsplit("seed", 1)[1]): json.loads(f.read_text())
-              for f in sorted((root / "benchmarks" / "results").glob("table-5.5-small-seed*.json"))}
-    other_sync = {s: {p["name"]: p for p in o["evaluations"].get("tc-rtx-sync", {}).get("policies", [])}
-                  for s, o in others.items()}
+    files = {0: d} | {int(f.stem.rsplit("seed", 1)[1]): json.loads(f.read_text())
+                      for f in sorted((root / "benchmarks" / "results").glob("table-5.5-small-seed*.json"))}
+    evs = {s: {name: {p["name"]: p for p in e["policies"]} for name, e in f["evaluations"].items()}
+           for s, f in files.items()}
+    ev = evs[0]
     free = ev.get("tc-free", {}).get("teacher-K10-no-latency")
     lines = []
     for prof, label in (("rtx", "`rtx3080-seed` profile"), ("cpu", "this machine's profile (2-core CPU)")):
-        sync, asy, rtc = (ev.get(f"tc-{prof}-{m}", {}) for m in ("sync", "async", "rtc"))
+        sync, asy, rtc, plain = (ev.get(f"tc-{prof}-{m}", {}) for m in ("sync", "async", "rtc", "async-plain"))
         if not sync:
             continue
         n = d["evaluations"][f"tc-{prof}-sync"]["episodes"]
-        extra = sorted(other_sync) if prof == "rtx" else []
-        head = "".join(f" sync, training seed {s} |" for s in extra) + (" sync, mean ± sd of seeds |" if extra else "")
-        lines += [f"**{label}**, {n} episodes (training seed 0{''.join(f', {s}' for s in extra)}):", "",
-                  f"| policy | charged per call [ms] | sync |{head} async (p vs sync) | rtc (p vs sync) |",
-                  "|---|---|---|" + "---|" * (len(extra) + bool(extra)) + "---|---|"]
+        head = " async, no seam correction (p vs async) |" if plain else ""
+        lines += [f"**{label}**, {n} episodes (training seed 0):", "",
+                  f"| policy | charged per call [ms] | sync | async (p vs sync) | rtc (p vs sync) |{head}",
+                  "|---|---|---|---|---|" + ("---|" if plain else "")]
         for name, r in sync.items():
             sim = (r.get("sim_latency_ms") or {}).get("mean")
             rtc_cell = _cell(rtc[name], r) if name in rtc else \
                 "= async (not guidable)" if r["kind"] == "adaptive" else "= async (1 step)"
             more = ""
-            if extra:
-                rates = [r["success_rate"]] + [other_sync[s][name]["success_rate"] for s in extra
-                                               if name in other_sync[s]]
-                more = "".join(f" {_cell(other_sync[s].get(name))} |" for s in extra)
-                sd = statistics.stdev(rates) if len(rates) > 1 else None
-                more += f" {_mean_sd({'mean': statistics.mean(rates), 'sd': sd})} ({len(rates)}) |"
-            lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} |{more} "
-                         f"{_cell(asy.get(name), r)} | {rtc_cell} |")
+            if plain:
+                more = f" {_cell(plain[name], asy.get(name)) if name in plain and name in asy else '—'} |"
+            lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} | "
+                         f"{_cell(asy.get(name), r)} | {rtc_cell} |{more}")
         lines.append("")
     if free:
         lines += [f"Reference: the teacher at K = 10 when thinking is free (no latency): {_cell(free)}.", ""]
-    rs, ra, rr = (ev.get(f"tc-rtx-{m}", {}) for m in ("sync", "async", "rtc"))
-    if rs:
-        def rate(table, name):
-            return table[name]["success_rate"] if name in table else float("nan")
 
+    def rates(mode: str, name: str) -> list[float]:
+        return [e[f"tc-rtx-{mode}"][name]["success_rate"] for e in evs.values()
+                if name in e.get(f"tc-rtx-{mode}", {})]
+
+    def mean(mode: str, name: str) -> float:
+        r = rates(mode, name)
+        return statistics.mean(r) if r else float("nan")
+
+    def cell(mode: str, name: str) -> str:
+        r = rates(mode, name)
+        if not r:
+            return "—"
+        sd = statistics.stdev(r) if len(r) > 1 else None
+        return f"{_mean_sd({'mean': statistics.mean(r), 'sd': sd})} ({', '.join(_pct(x) for x in r)})"
+
+    def diffs(mode: str, name: str) -> list[float]:
+        """(mode - sync) of each training seed that ran both."""
+        return [e[f"tc-rtx-{mode}"][name]["success_rate"] - e["tc-rtx-sync"][name]["success_rate"]
+                for e in evs.values() if name in e.get(f"tc-rtx-{mode}", {}) and name in e.get("tc-rtx-sync", {})]
+
+    def gain(mode: str, name: str) -> str:
+        both = diffs(mode, name)
+        return f"{100 * statistics.mean(both):+.1f} ({len(both)})" if both else "—"
+
+    def paired(mode: str, name: str) -> float:
+        both = diffs(mode, name)
+        return statistics.mean(both) if both else float("nan")
+
+    rs = ev.get("tc-rtx-sync", {})
+    if len(files) > 1 and rs:
+        seeds = ", ".join(str(s) for s in files)
+        lines += [f"**Over training seeds** ({seeds}; `rtx3080-seed`, 500 episodes each; mean ± sd (each seed), "
+                  "gain: mean over seeds of the paired difference, in points (seeds)):", "",
+                  "| policy | sync | async | rtc | async − sync | rtc − sync |", "|---|---|---|---|---|---|"]
+        for name in rs:
+            same = name not in evs[0].get("tc-rtx-rtc", {})        # 1 step or not guidable: rtc is async
+            lines.append(f"| {name} | {cell('sync', name)} | {cell('async', name)} | "
+                         f"{'= async' if same else cell('rtc', name)} | {gain('async', name)} | "
+                         f"{'= async' if same else gain('rtc', name)} |")
+        lines.append("")
+    if rs:
         def best(names):
-            cand = [(max(rate(rs, nm), rate(ra, nm)), nm) for nm in names if nm in rs]
-            return max(cand)
+            return max((max(mean("sync", nm), mean("async", nm)), nm) for nm in names if nm in rs)
         one, one_name = best(["dest3-1-step", "student-1-step", "consistency-1"])
         two, two_name = best(["dest3-2-steps", "student-2-steps"])
-        t_sync, t_best = rate(rs, "teacher-K10"), max(rate(ra, "teacher-K10"), rate(rr, "teacher-K10"))
-        s_gain = rate(ra, "student-1-step") - rate(rs, "student-1-step")
-        fixed, fixed_name = max((max(rate(rs, nm), rate(ra, nm)), nm) for nm in rs if nm.startswith("teacher-K"))
-        adapt, adapt_name = max((max(rate(rs, nm), rate(ra, nm)), nm) for nm in rs if nm.startswith("adaptive"))
+        t_sync = mean("sync", "teacher-K10")
+        t_gain = max(paired("async", "teacher-K10"), paired("rtc", "teacher-K10"))
+        s_gain = paired("async", "student-1-step")
+        fixed, fixed_name = best([nm for nm in rs if nm.startswith("teacher-K")])
+        adapt, adapt_name = best([nm for nm in rs if nm.startswith("adaptive")])
         goals = [("best 1-step student ≥ 53 %", one >= 0.53, f"{one_name} {_pct(one)} %"),
                  ("best 2-step student ≥ 57.7 %", two >= 0.577, f"{two_name} {_pct(two)} %"),
                  ("the K = 10 teacher drops once its latency is charged", free is not None and
                   t_sync < free["success_rate"], f"{_pct(free['success_rate']) if free else '—'} → {_pct(t_sync)} %"),
-                 ("async/rtc beat sync by ≥ 5 points for the K = 10 teacher", t_best - t_sync >= 0.05,
-                  f"{100 * (t_best - t_sync):+.1f} points"),
+                 ("async/rtc beat sync by ≥ 5 points for the K = 10 teacher", t_gain >= 0.05,
+                  f"{100 * t_gain:+.1f} points"),
                  ("async loses ≤ 1 point for the 1-step student", s_gain >= -0.01, f"{100 * s_gain:+.1f} points"),
                  ("adaptive beats the best fixed K by ≥ 3 points", adapt - fixed >= 0.03,
                   f"{adapt_name} {_pct(adapt)} vs {fixed_name} {_pct(fixed)} %")]
-        lines.append("Goals (`rtx3080-seed`, best of sync and async where a policy has both): "
+        lines.append(f"Goals (`rtx3080-seed`, mean over the training seeds that ran each mode; a gain: over "
+                     "the seeds that ran both modes; best of sync and async where a policy has both): "
                      + "; ".join(f"{w}: **{'met' if ok else 'missed'}** ({fig})" for w, ok, fig in goals) + ".")
     return "\n".join(lines) + "\n"
 
