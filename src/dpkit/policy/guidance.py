@@ -19,16 +19,16 @@ actions and continues it. The finished chunk is left as the network made it: its
 committed positions are never executed (the queued actions are), and what the network
 planned there is what the seam correction of relative actions needs
 (:mod:`dpkit.policy.base`, ``reanchor``). ``finish`` can instead set the committed
-positions to their targets (``"committed"``: hid that plan; the K = 10 teacher 33.5 %
-against 47.5 % on 200 episodes) or blend every position by its weight (``"all"``: made
-the teacher follow its stale plan, 30 -> 14 %): docs/realtime.md. It costs no network
+positions to their targets (``"committed"``, dpkit up to stop 38: hid that plan; Table
+5.5's K = 10 teacher 32.8 % then, 46.6 % now) or blend every position by its weight
+(``"all"``: made the teacher follow its stale plan, 30 -> 14 %): docs/realtime.md. It costs no network
 evaluation and works with every sampler (the sampler calls :meth:`Guide.apply` before
 each evaluation and :meth:`Guide.finish` at the end).
 
 A **1-step student** evaluates the network once, from pure noise (abar_T ~ 0), so
-the replacement changes (next to) nothing it sees: for it RTC is asynchronous execution. Steering it
-would need gradient guidance through the network (backward passes: not done here). A
-2-step student sees the pulled sample at its second evaluation.
+the replacement changes (next to) nothing it sees: for it RTC is asynchronous execution.
+Steering it would need gradient guidance through the network (backward passes: not done
+here). A 2-step student sees the pulled sample at its second evaluation.
 """
 
 from __future__ import annotations
