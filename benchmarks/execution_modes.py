@@ -28,6 +28,8 @@ from dpkit.eval.episodes import episode_successes
 from dpkit.eval.evaluate import evaluate
 from dpkit.stats import paired_comparison
 
+MODES = ("sync", "async", "rtc", "async-plain", "rtc-plain")   # -plain: as up to stop 38 (docstring)
+
 
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -43,9 +45,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--publish", type=Path)
     args = ap.parse_args(argv)
     modes = args.modes.split(",")
-    bad = [m for m in modes if m not in ("sync", "async", "rtc", "async-plain", "rtc-plain")]
+    bad = [m for m in modes if m not in MODES]
     if bad:
-        raise SystemExit(f"error: unknown mode {bad[0]!r} (known: sync, async, rtc, async-plain, rtc-plain)")
+        raise SystemExit(f"error: unknown mode {bad[0]!r} (known: {', '.join(MODES)})")
     rows = []
     for spec in args.checkpoints:
         ckpt, _, k = spec.partition("@")

@@ -109,11 +109,10 @@ class EvalConfig:
             raise DpkitError("steps must be positive")
         from dpkit.policy.base import EXECUTIONS
         from dpkit.policy.guidance import Guide
-        RTC_FINISHES = Guide.FINISHES
         if self.execution not in EXECUTIONS:
             raise DpkitError(f"unknown execution '{self.execution}' (known: {', '.join(EXECUTIONS)})")
-        if self.rtc_finish not in RTC_FINISHES:
-            raise DpkitError(f"unknown rtc_finish '{self.rtc_finish}' (known: {', '.join(RTC_FINISHES)})")
+        if self.rtc_finish not in Guide.FINISHES:
+            raise DpkitError(f"unknown rtc_finish '{self.rtc_finish}' (known: {', '.join(Guide.FINISHES)})")
         from dpkit.eval.video import check_options
         check_options(self.videos, self.videos_of, self.video_size, self.video_every)
         if self.crash_episode < -1:

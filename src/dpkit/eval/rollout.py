@@ -19,6 +19,7 @@ import numpy as np
 
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.latency import charge, load_profile
+from dpkit.policy.base import corrects_seam
 
 
 def _stack(obs_list: list[dict]) -> dict[str, np.ndarray]:
@@ -49,7 +50,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
     cfg: PushCubeConfig = envs[0].cfg
     profile = load_profile(cfg.latency_profile) if cfg.latency == "profile" else None
     policy.execution, policy.control_dt = execution, 1.0 / cfg.control_hz
-    policy.reanchor = bool(reanchor) and execution != "sync" and cfg.action_mode == "ee_rel"
+    policy.reanchor = corrects_seam(reanchor, execution, cfg.action_mode)
     policy.rtc_finish = rtc_finish
     charge_of = None if cfg.latency == "none" else (lambda call: _latency(cfg, call["latency_s"], call, profile))
     policy.reset(n_envs=n, seeds=[s for _, s in episodes])

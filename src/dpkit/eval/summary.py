@@ -12,6 +12,7 @@ from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, Entry
 from dpkit.eval.failures import failure_modes
 from dpkit.eval.seeds import seed_groups
+from dpkit.policy.base import corrects_seam
 from dpkit.policy.checkpoint import sampling_of, size_mb
 from dpkit.provenance import versions
 from dpkit.stats import latency_summary, wilson_interval
@@ -76,7 +77,7 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
                 "latency_profile": getattr(env_cfg, "latency_profile", None), "max_steps": env_cfg.max_steps},
         "execution": cfg.execution,
         "rtc_finish": cfg.rtc_finish if cfg.execution == "rtc" else None,
-        "reanchor": bool(cfg.reanchor) and cfg.execution != "sync" and getattr(env_cfg, "action_mode", None) == "ee_rel",
+        "reanchor": corrects_seam(cfg.reanchor, cfg.execution, getattr(env_cfg, "action_mode", None)),
         "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
         # simulated seconds per call (time-critical runs; none when calls cost the clock nothing)
         "sim_latency_ms": (latency_summary(np.asarray([x for r in ran for x in r.get("sim_latencies_ms", [])]) / 1000.0)

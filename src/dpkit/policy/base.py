@@ -47,6 +47,11 @@ import torch
 EXECUTIONS = ("sync", "async", "rtc")
 
 
+def corrects_seam(reanchor: bool, execution: str, action_mode: str | None) -> bool:
+    """Whether ``reanchor`` acts: only off-sync (async, rtc) and with relative EE actions."""
+    return bool(reanchor) and execution != "sync" and action_mode == "ee_rel"
+
+
 class Policy:
     n_obs_steps: int = 2
     horizon: int = 16
