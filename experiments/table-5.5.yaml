@@ -52,7 +52,7 @@ steps:
            names: &guided-names [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc,
            episodes: "${episodes}", workers: "${workers}"}
-  # dpkit up to stop 38, on the same episodes (training seed 0: the later seeds stop at tc-rtx-rtc):
+  # dpkit up to stop 38, on the same episodes:
   # async without the seam correction of relative actions, and rtc with it off and the committed
   # positions of the finished chunk set to their targets (docs/realtime.md)
   - eval: {name: tc-rtx-async-plain, checkpoints: ["teacher@10", "teacher@2", student, "student/steps-2"],
@@ -63,6 +63,16 @@ steps:
            names: [teacher-K10, teacher-K2, student-2-steps],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, reanchor: false,
            rtc_finish: committed, episodes: "${episodes}", workers: "${workers}"}
+  # the seam correction spread over the next actions where the env's step limit would clip it
+  # (seam_spread, off by default until it beats the plain correction on 3 training seeds)
+  - eval: {name: tc-rtx-async-spread, checkpoints: ["teacher@10", "teacher@4", "teacher@2"],
+           names: [teacher-K10, teacher-K4, teacher-K2],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: true,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-rtc-spread, checkpoints: ["teacher@10", "teacher@4", "teacher@2"],
+           names: [teacher-K10, teacher-K4, teacher-K2],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, seam_spread: true,
+           episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-sync, checkpoints: *all,
            names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,

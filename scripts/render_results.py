@@ -279,6 +279,29 @@ def table_5_5(root: Path) -> str:
         both = diffs(mode, name)
         return statistics.mean(both) if both else float("nan")
 
+    variants = [(v, base, label) for v, base, label in (
+        ("async-plain", "async", "async without the seam correction"),
+        ("rtc-plain", "rtc", "rtc as up to stop 38 (no correction, committed positions set)"),
+        ("async-spread", "async", "async, correction spread past the step limit"),
+        ("rtc-spread", "rtc", "rtc, correction spread past the step limit"))
+        if any(f"tc-rtx-{v}" in e for e in evs.values())]
+    if variants:
+        lines += ["**The seam correction** (`rtx3080-seed`, 500 episodes each; each variant against the mode "
+                  "it varies on the same episodes; mean over the training seeds that ran both (each seed's "
+                  "difference, in points)):", "",
+                  "| variant | policy | success | the mode it varies | difference (each seed) |", "|---|---|---|---|---|"]
+        for v, base, label in variants:
+            names = dict.fromkeys(nm for e in evs.values() for nm in e.get(f"tc-rtx-{v}", {}))
+            for nm in names:
+                pairs = [(e[f"tc-rtx-{v}"][nm]["success_rate"], e[f"tc-rtx-{base}"][nm]["success_rate"])
+                         for e in evs.values() if nm in e.get(f"tc-rtx-{v}", {}) and nm in e.get(f"tc-rtx-{base}", {})]
+                if not pairs:
+                    continue
+                d = [a - b for a, b in pairs]
+                lines.append(f"| {label} | {nm} | {_pct(statistics.mean(a for a, _ in pairs))} | "
+                             f"{base} {_pct(statistics.mean(b for _, b in pairs))} | "
+                             f"{100 * statistics.mean(d):+.1f} ({', '.join(f'{100 * x:+.1f}' for x in d)}) |")
+        lines.append("")
     rs = ev.get("tc-rtx-sync", {})
     if len(files) > 1 and rs:
         seeds = ", ".join(str(s) for s in files)

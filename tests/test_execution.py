@@ -88,6 +88,36 @@ def test_reanchor_corrects_the_first_fresh_action_by_planned_minus_executed():
     assert _run(sync, 16, 0.12)[0] == _run(Counting(), 16, 0.12)[0]
 
 
+def test_carry_seam_spreads_what_the_step_limit_would_clip():
+    from dpkit.policy.base import carry_seam
+    acts = [np.array([0.02, 0.0]), np.array([0.02, 0.0]), np.array([0.02, 0.0])]
+    same = [a.copy() for a in acts]
+    carry_seam(same, np.array([0.03, 0.0]), None)          # no limit: all on the first action
+    np.testing.assert_allclose(same[0], [0.05, 0.0]) and np.testing.assert_allclose(same[1], [0.02, 0.0])
+    carry_seam(acts, np.array([0.03, 0.0]), 0.03)           # limit 0.03: 0.05 -> 0.03 + 0.02 carried
+    np.testing.assert_allclose(np.stack(acts), [[0.03, 0.0], [0.03, 0.0], [0.03, 0.0]])
+    assert np.isclose(sum(a[0] for a in acts), 0.06 + 0.03)  # the whole correction kept
+    small = [np.array([0.01, 0.0]), np.array([0.01, 0.0])]
+    carry_seam(small, np.array([0.0, -0.01]), 0.03)          # fits: as without a limit
+    np.testing.assert_allclose(np.stack(small), [[0.01, -0.01], [0.01, 0.0]])
+    last = [np.array([0.03, 0.0])]
+    carry_seam(last, np.array([0.03, 0.0]), 0.03)            # nowhere to carry: the last takes it
+    np.testing.assert_allclose(last[0], [0.06, 0.0])
+
+
+def test_seam_limit_spreads_the_correction_over_the_fresh_actions():
+    spread = Counting()
+    spread.execution, spread.control_dt, spread.reanchor, spread.seam_limit = "async", 0.05, True, 10.0
+    spread.reset(1, [0])
+    obs = {"ee_pos": np.zeros((1, 3), np.float32)}
+    acts = [spread.act(obs, latency=lambda call: 0.12)[0] for _ in range(14)]
+    # correction (3, -15) on (2,4) gives (5, -11), norm 12.1 > 10: scaled to 10, the rest carried
+    first = np.array([5.0, -11.0]) * (10.0 / np.hypot(5.0, 11.0))
+    np.testing.assert_allclose(acts[8], first, rtol=1e-5)
+    np.testing.assert_allclose(acts[9], np.array([5.0, -11.0]) - first + np.array([2.0, 5.0]), rtol=1e-5)
+    np.testing.assert_allclose(acts[10], [2, 6])
+
+
 def test_async_holds_only_for_what_the_queue_cannot_cover():
     p = Counting()
     p.execution, p.control_dt = "async", 0.05
@@ -151,6 +181,7 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
         pol = json.loads((tmp_path / mode / "summary.json").read_text())["policies"][0]
         assert pol["execution"] == mode
         assert pol["reanchor"] is (mode != "sync")             # relative EE actions: the seam corrected
+        assert pol["seam_spread"] is False                     # off unless asked
         assert pol["sim_latency_ms"]["mean"] > 0               # every call charged by the profile
         held[mode] = pol["held_s"]
     assert held["async"] < held["sync"] and held["rtc"] < held["sync"]
@@ -160,3 +191,24 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "1", "--execution", "rtc", "--rtc_finish", "half",
                             "--out", str(tmp_path / "bad2")], capsys)
     assert code == 2 and "unknown rtc_finish 'half'" in err
+
+
+@pytest.mark.slow
+def test_seam_clipping_benchmark_and_spread_mode_run(tiny_policy, tmp_path):
+    import json
+    import dpkit.policy.base as base
+    from conftest import load_repo_script
+    plain = base.carry_seam
+    clip = load_repo_script("benchmarks/seam_clipping.py")
+    res = clip.main([str(tiny_policy), "--steps", "2", "--episodes", "2", "--out", str(tmp_path / "clip")])
+    row = res["rows"][0]
+    assert base.carry_seam is plain                      # the watcher is taken off again
+    assert row["calls_corrected"] > 0 and 0.0 <= row["clipped_fraction"] <= 1.0
+    assert row["correction_m_p90"] >= row["correction_m_p50"] >= 0.0
+    assert json.loads((tmp_path / "clip" / "seam_clipping.json").read_text())["max_ee_step_m"] == 0.03
+    modes = load_repo_script("benchmarks/execution_modes.py")
+    out = modes.main([str(tiny_policy) + "@2", "--episodes", "2", "--workers", "0", "--modes", "async,async-spread",
+                      "--out", str(tmp_path / "modes")])
+    assert [r["execution"] for r in out["rows"]] == ["async", "async-spread"]
+    pol = json.loads((tmp_path / "modes" / "policy-k2-async-spread" / "summary.json").read_text())["policies"][0]
+    assert pol["seam_spread"] is True and pol["reanchor"] is True

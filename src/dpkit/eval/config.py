@@ -63,6 +63,9 @@ class EvalConfig:
     # async/rtc with relative EE actions: correct each new chunk's first fresh action by what
     # it planned for the steps of the call minus what the robot executed (docs/realtime.md)
     reanchor: bool = True
+    # reanchor: spread a correction longer than the env's largest step over the next fresh
+    # actions instead of letting the env clip it (docs/realtime.md)
+    seam_spread: bool = False
     # rtc: the finished chunk as the network made it (none), its committed positions set to
     # the executed actions (committed: dpkit up to stop 38), or blended by weight (all)
     rtc_finish: str = "none"

@@ -38,12 +38,13 @@ def _latency(cfg: PushCubeConfig, measured_s: float, call: dict, profile: dict |
 
 def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | None = None,
               keep_trajectory: bool = True, execution: str = "sync", reanchor: bool = True,
-              rtc_finish: str = "none", video=None):
+              seam_spread: bool = False, rtc_finish: str = "none", video=None):
     """Run ``episodes`` [(index, seed), ...] in ``envs`` (one each); yield one result dict
     per episode as it ends. ``video``: a frame hook (:class:`dpkit.eval.video.EpisodeVideos`)
     told of every step of the episodes it ``wants``; the others never see it. ``reanchor``:
     under async/rtc execution with relative EE actions, correct each chunk's seam
-    (:mod:`dpkit.policy.base`); ``rtc_finish``: what rtc does with the finished chunk
+    (:mod:`dpkit.policy.base`), with ``seam_spread`` carrying what the env's step limit
+    would clip over the next actions; ``rtc_finish``: what rtc does with the finished chunk
     (:class:`dpkit.policy.guidance.Guide`)."""
     n = len(episodes)
     assert len(envs) >= n
@@ -51,6 +52,7 @@ def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | 
     profile = load_profile(cfg.latency_profile) if cfg.latency == "profile" else None
     policy.execution, policy.control_dt = execution, 1.0 / cfg.control_hz
     policy.reanchor = corrects_seam(reanchor, execution, cfg.action_mode)
+    policy.seam_limit = cfg.max_ee_step if policy.reanchor and seam_spread else None
     policy.rtc_finish = rtc_finish
     charge_of = None if cfg.latency == "none" else (lambda call: _latency(cfg, call["latency_s"], call, profile))
     policy.reset(n_envs=n, seeds=[s for _, s in episodes])

@@ -78,6 +78,8 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
         "execution": cfg.execution,
         "rtc_finish": cfg.rtc_finish if cfg.execution == "rtc" else None,
         "reanchor": corrects_seam(cfg.reanchor, cfg.execution, getattr(env_cfg, "action_mode", None)),
+        "seam_spread": bool(cfg.seam_spread) and corrects_seam(cfg.reanchor, cfg.execution,
+                                                               getattr(env_cfg, "action_mode", None)),
         "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
         # simulated seconds per call (time-critical runs; none when calls cost the clock nothing)
         "sim_latency_ms": (latency_summary(np.asarray([x for r in ran for x in r.get("sim_latencies_ms", [])]) / 1000.0)

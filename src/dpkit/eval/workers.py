@@ -70,7 +70,8 @@ def _execution(cfg: EvalConfig) -> dict:
     """The rollout's execution arguments (none for sync: gymnasium envs run sync only)."""
     if cfg.execution == "sync":
         return {}
-    return {"execution": cfg.execution, "reanchor": bool(cfg.reanchor), "rtc_finish": cfg.rtc_finish}
+    return {"execution": cfg.execution, "reanchor": bool(cfg.reanchor), "seam_spread": bool(cfg.seam_spread),
+            "rtc_finish": cfg.rtc_finish}
 
 
 def _batch1_latency(policy, env, steps, n: int = 20) -> dict:

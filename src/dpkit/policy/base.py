@@ -30,7 +30,10 @@ How a chunk meets the clock (``execution``, docs/realtime.md):
     new chunk planned for those steps minus what was executed), so the chunk's path goes on
     from the place it planned; without it the offset stays for the whole chunk (the seam
     that made ``async`` lose to ``sync``, docs/realtime.md). Under ``rtc`` it is computed
-    the same way, from what the guided network made of the committed positions.
+    the same way, from what the guided network made of the committed positions. With
+    ``seam_limit`` (the rollout's ``seam_spread``: the env's largest step) a correction
+    that would make the first action longer than the env lets a step be is spread over
+    the next fresh actions instead of being clipped away (:func:`carry_seam`).
 """
 
 from __future__ import annotations
@@ -52,6 +55,24 @@ def corrects_seam(reanchor: bool, execution: str, action_mode: str | None) -> bo
     return bool(reanchor) and execution != "sync" and action_mode == "ee_rel"
 
 
+def carry_seam(acts: list, correction: np.ndarray, limit: float | None) -> None:
+    """Add the seam ``correction`` to the fresh actions ``acts`` (in place). Without a
+    ``limit`` all of it goes to the first; with one (the env's largest step, which clips
+    each action's norm) each action takes what fits and the rest carries to the next, so
+    the arm still ends where the chunk planned rather than losing the clipped part."""
+    if limit is None:
+        acts[0] = acts[0] + correction
+        return
+    for j, act in enumerate(acts):
+        a = act + correction
+        norm = float(np.linalg.norm(a))
+        if norm <= limit or j == len(acts) - 1:
+            acts[j] = a
+            return
+        acts[j] = a * (limit / norm)
+        correction = a - acts[j]
+
+
 class Policy:
     n_obs_steps: int = 2
     horizon: int = 16
@@ -65,6 +86,7 @@ class Policy:
     supports_guidance: bool = False  # predict_chunk takes guide= (rtc); others run rtc as async
     reanchor: bool = False           # correct the seam of relative actions (module docstring)
     rtc_finish: str = "none"         # the finished chunk under rtc: dpkit.policy.guidance.Guide
+    seam_limit: float | None = None  # reanchor: carry what a step's limit would clip onward
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -180,7 +202,7 @@ class Policy:
         last = min(len(chunk), max(start + self.n_action_steps, first + delay + 1))
         acts = list(chunk[first:last])
         if self.reanchor and keep:     # the new chunk planned chunk[start:first]; old[:keep] ran instead
-            acts[0] = acts[0] + (np.sum(chunk[start:first], axis=0) - np.sum(old[:keep], axis=0))
+            carry_seam(acts, np.sum(chunk[start:first], axis=0) - np.sum(old[:keep], axis=0), self.seam_limit)
         self._queue[i] = deque(old[:keep] + acts)
         self._waits[i] = deque(old_waits[:keep] + [wait] + [0.0] * (len(acts) - 1))
         self._plan[i] = list(chunk[last:])
