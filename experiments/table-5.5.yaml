@@ -40,6 +40,10 @@ steps:
 # (&all / &guided name the policies once; the rtc steps take the guidable ones, K >= 2)
   - eval: {name: tc-free, checkpoints: ["teacher@10"], names: [teacher-K10-no-latency], variant: time-critical,
            latency: none, episodes: "${episodes}", workers: "${workers}"}
+  # ... and at fewer steps: what more steps buy when they cost nothing (what adaptive K can trade)
+  - eval: {name: tc-free-k, checkpoints: ["teacher@4", "teacher@2", "teacher@1"],
+           names: [teacher-K4-no-latency, teacher-K2-no-latency, teacher-K1-no-latency], variant: time-critical,
+           latency: none, episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-rtx-sync, checkpoints: &all ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
            names: &all-names [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: sync,

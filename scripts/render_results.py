@@ -249,7 +249,17 @@ def table_5_5(root: Path) -> str:
                          f"{_cell(asy.get(name), r)} | {rtc_cell} |{more}")
         lines.append("")
     if free:
-        lines += [f"Reference: the teacher at K = 10 when thinking is free (no latency): {_cell(free)}.", ""]
+        more = ev.get("tc-free-k", {})
+        lines += [f"Reference: the teacher at K = 10 when thinking is free (no latency): {_cell(free)}"
+                  + "".join(f"; K = {nm.split('-')[1][1:]}: {_cell(r, free)}" for nm, r in more.items())
+                  + (" (p vs K = 10)" if more else "") + ".", ""]
+        frees = [{**e.get("tc-free", {}), **e.get("tc-free-k", {})} for e in evs.values()]
+        if len(frees) > 1 and any(f.keys() - {"teacher-K10-no-latency"} for f in frees):
+            names = dict.fromkeys(nm for f in frees for nm in f)
+            lines += ["No latency, over training seeds: " + "; ".join(
+                f"K = {nm.split('-')[1][1:]} {_mean_sd({'mean': statistics.mean(r), 'sd': statistics.stdev(r) if len(r) > 1 else None})}"
+                f" ({', '.join(_pct(x) for x in r)})"
+                for nm in names for r in [[f[nm]["success_rate"] for f in frees if nm in f]]) + ".", ""]
 
     def rates(mode: str, name: str) -> list[float]:
         return [e[f"tc-rtx-{mode}"][name]["success_rate"] for e in evs.values()
