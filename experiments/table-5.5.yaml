@@ -14,9 +14,10 @@
 # execution (rtc for the policies that sample in K >= 2 steps: for a 1-step student rtc is async,
 # exactly; the adaptive wrapper runs rtc as async -- docs/realtime.md).
 # Deviations from the seed, on purpose: dpkit's default recipe (relative EE actions, x0 prediction,
-# tiny state U-Net), where the seed recorded joint angles and trained a 63 M image policy; one
-# training seed (issue 31 asks for three); another: --set seed=1 --out runs/table-5.5-small-seed1
-# (the same demonstrations and evaluation episodes; published as table-5.5-small-seed1.json).
+# tiny state U-Net), where the seed recorded joint angles and trained a 63 M image policy. Further
+# training seeds: --set seed=N --out runs/table-5.5-small-seedN (N = 1, 2 published: the same
+# demonstrations and evaluation episodes; table-5.5-small-seedN.json; --until tc-rtx-rtc-spread
+# skips this machine's profile).
 name: table-5.5
 sizes:
   small: {seed: 0, unet_dims: [32, 64, 128], demos: 400, preset: tiny, train_steps: 15000, episodes: 500, cpu_episodes: 200,
