@@ -78,6 +78,10 @@ steps:
            names: [teacher-K10, teacher-K4, teacher-K2],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, seam_spread: true,
            episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-async-spread-more, checkpoints: ["teacher@1", student, conf],
+           names: [teacher-K1, student-1-step, adaptive-confidence],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: true,
+           episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-sync, checkpoints: *all,
            names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,

@@ -293,6 +293,7 @@ def table_5_5(root: Path) -> str:
         ("async-plain", "async", "async without the seam correction"),
         ("rtc-plain", "rtc", "rtc as up to stop 38 (no correction, committed positions set)"),
         ("async-spread", "async", "async, correction spread past the step limit"),
+        ("async-spread-more", "async", "async, correction spread past the step limit"),
         ("rtc-spread", "rtc", "rtc, correction spread past the step limit"))
         if any(f"tc-rtx-{v}" in e for e in evs.values())]
     if variants:
