@@ -47,6 +47,12 @@ def _mean_sd(row: dict) -> str:
     return f"{_pct(row['mean'])} ± {_pct(row['sd'])}" if row.get("sd") is not None else _pct(row["mean"])
 
 
+def _over_seeds(rates: list[float]) -> str:
+    """mean ± sd of per-training-seed rates, then each seed's."""
+    sd = statistics.stdev(rates) if len(rates) > 1 else None
+    return f"{_mean_sd({'mean': statistics.mean(rates), 'sd': sd})} ({', '.join(_pct(x) for x in rates)})"
+
+
 def _load(root: Path, name: str) -> dict:
     path = root / "benchmarks" / "results" / name
     if not path.is_file():
@@ -257,9 +263,8 @@ def table_5_5(root: Path) -> str:
         if len(frees) > 1 and any(f.keys() - {"teacher-K10-no-latency"} for f in frees):
             names = dict.fromkeys(nm for f in frees for nm in f)
             lines += ["No latency, over training seeds: " + "; ".join(
-                f"K = {nm.split('-')[1][1:]} {_mean_sd({'mean': statistics.mean(r), 'sd': statistics.stdev(r) if len(r) > 1 else None})}"
-                f" ({', '.join(_pct(x) for x in r)})"
-                for nm in names for r in [[f[nm]["success_rate"] for f in frees if nm in f]]) + ".", ""]
+                f"K = {nm.split('-')[1][1:]} {_over_seeds([f[nm]['success_rate'] for f in frees if nm in f])}"
+                for nm in names) + ".", ""]
 
     def rates(mode: str, name: str) -> list[float]:
         return [e[f"tc-rtx-{mode}"][name]["success_rate"] for e in evs.values()
@@ -271,10 +276,7 @@ def table_5_5(root: Path) -> str:
 
     def cell(mode: str, name: str) -> str:
         r = rates(mode, name)
-        if not r:
-            return "—"
-        sd = statistics.stdev(r) if len(r) > 1 else None
-        return f"{_mean_sd({'mean': statistics.mean(r), 'sd': sd})} ({', '.join(_pct(x) for x in r)})"
+        return _over_seeds(r) if r else "—"
 
     def diffs(mode: str, name: str) -> list[float]:
         """(mode - sync) of each training seed that ran both."""

@@ -48,6 +48,7 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
     meta = entry.meta
     sampler, default_steps = sampling_of(meta)
     mean = (lambda xs: float(np.mean(xs)) if len(xs) else float("nan"))
+    seam = corrects_seam(cfg.reanchor, cfg.execution, getattr(env_cfg, "action_mode", None))
     return {
         "name": entry.name, "checkpoint": entry.checkpoint, "kind": meta.get("kind", "diffusion"),
         "steps": entry.steps or default_steps, "sampler": cfg.sampler or sampler,
@@ -77,9 +78,8 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
                 "latency_profile": getattr(env_cfg, "latency_profile", None), "max_steps": env_cfg.max_steps},
         "execution": cfg.execution,
         "rtc_finish": cfg.rtc_finish if cfg.execution == "rtc" else None,
-        "reanchor": corrects_seam(cfg.reanchor, cfg.execution, getattr(env_cfg, "action_mode", None)),
-        "seam_spread": bool(cfg.seam_spread) and corrects_seam(cfg.reanchor, cfg.execution,
-                                                               getattr(env_cfg, "action_mode", None)),
+        "reanchor": seam,
+        "seam_spread": seam and bool(cfg.seam_spread),
         "held_s": mean([r.get("held_s", 0.0) for r in ran]),      # per episode: robot held for policy calls
         # simulated seconds per call (time-critical runs; none when calls cost the clock nothing)
         "sim_latency_ms": (latency_summary(np.asarray([x for r in ran for x in r.get("sim_latencies_ms", [])]) / 1000.0)
