@@ -74,6 +74,19 @@ def test_action_modes_move_the_arm():
             e.close()
 
 
+def test_step_limit_scales_with_speed_and_clips_a_long_action(env):
+    env.reset(seed=0, options={"cube_xy": (0.35, 0.3)})
+    assert env.step_limit == env.cfg.max_ee_step
+    ee = env.ee_xy()
+    env.speed_scale = 0.5
+    try:
+        assert env.step_limit == pytest.approx(0.5 * env.cfg.max_ee_step)
+        out = env._clip_target(ee + np.array([0.1, 0.0]))        # 10 cm asked: a half step given
+        assert np.linalg.norm(out - ee) == pytest.approx(env.step_limit)
+    finally:
+        env.speed_scale = 1.0
+
+
 def test_time_critical_clock_charges_latency():
     e = gym.make(TIME_CRITICAL_ID).unwrapped
     try:

@@ -118,6 +118,27 @@ def test_seam_limit_spreads_the_correction_over_the_fresh_actions():
     np.testing.assert_allclose(acts[10], [2, 6])
 
 
+class Slowed(Counting):
+    """Counting at half speed: an adaptive policy's call that halves the env's step limit."""
+
+    def predict_chunk(self, obs_batch, steps=None, generators=None, guide=None):
+        out = super().predict_chunk(obs_batch, steps, generators, guide)
+        self.last_info = {"nfe": 10, "speed": [0.5] * len(out)}
+        return out
+
+
+def test_seam_limit_follows_the_speed_the_call_chose():
+    # seam_limit 20 at speed 0.5 is the limit 10 of the test above: the same actions
+    slow = Slowed()
+    slow.execution, slow.control_dt, slow.reanchor, slow.seam_limit = "async", 0.05, True, 20.0
+    slow.reset(1, [0])
+    obs = {"ee_pos": np.zeros((1, 3), np.float32)}
+    acts = [slow.act(obs, latency=lambda call: 0.12)[0] for _ in range(14)]
+    first = np.array([5.0, -11.0]) * (10.0 / np.hypot(5.0, 11.0))
+    np.testing.assert_allclose(acts[8], first, rtol=1e-5)
+    np.testing.assert_allclose(acts[9], np.array([5.0, -11.0]) - first + np.array([2.0, 5.0]), rtol=1e-5)
+
+
 def test_async_holds_only_for_what_the_queue_cannot_cover():
     p = Counting()
     p.execution, p.control_dt = "async", 0.05

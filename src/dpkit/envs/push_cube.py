@@ -207,11 +207,16 @@ class PushCubeEnv(gym.Env):
         q, _ = self.robot.ik.solve([target[0], target[1], self.cfg.ee_height], self.robot.joints())
         return q
 
+    @property
+    def step_limit(self) -> float:
+        """The largest EE move of one step (m): ``max_ee_step`` scaled by the speed."""
+        return self.cfg.max_ee_step * self.speed_scale
+
     def _clip_target(self, target: np.ndarray) -> np.ndarray:
         cfg = self.cfg
         ee = self.ee_xy()
         delta = target - ee
-        limit = cfg.max_ee_step * self.speed_scale
+        limit = self.step_limit
         norm = float(np.linalg.norm(delta))
         if norm > limit:
             delta *= limit / norm

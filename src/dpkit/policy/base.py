@@ -31,7 +31,8 @@ How a chunk meets the clock (``execution``, docs/realtime.md):
     from the place it planned; without it the offset stays for the whole chunk (the seam
     that made ``async`` lose to ``sync``, docs/realtime.md). Under ``rtc`` it is computed
     the same way, from what the guided network made of the committed positions. With
-    ``seam_limit`` (the rollout's ``seam_spread``: the env's largest step) a correction
+    ``seam_limit`` (the rollout's ``seam_spread``: the env's largest step at speed 1, scaled
+    by the speed an adaptive call chose, as the env scales it) a correction
     that would make the first action longer than the env lets a step be is spread over
     the next fresh actions instead of being clipped away (:func:`carry_seam`).
 """
@@ -86,7 +87,7 @@ class Policy:
     supports_guidance: bool = False  # predict_chunk takes guide= (rtc); others run rtc as async
     reanchor: bool = False           # correct the seam of relative actions (module docstring)
     rtc_finish: str = "none"         # the finished chunk under rtc: dpkit.policy.guidance.Guide
-    seam_limit: float | None = None  # reanchor: carry what a step's limit would clip onward
+    seam_limit: float | None = None  # reanchor: carry what a step's limit would clip onward (at speed 1)
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -172,7 +173,7 @@ class Policy:
             for row, i in enumerate(need):
                 sim = float(latency({"latency_s": measured, "batch": len(need), **rows[row]})) if latency else 0.0
                 rows[row]["sim_latency_s"] = sim
-                rows[row]["wait_s"] = self._refill(i, chunk[row], sim)
+                rows[row]["wait_s"] = self._refill(i, chunk[row], sim, float(rows[row].get("speed", 1.0)))
             self.last_calls.append({"envs": need, "latency_s": measured, "batch": len(need), "rows": rows,
                                     "guided": guided})
         self.waits = {}
@@ -184,9 +185,10 @@ class Policy:
             out.append(self._queue[i].popleft())
         return np.stack(out)
 
-    def _refill(self, i: int, chunk: np.ndarray, seconds: float) -> float:
+    def _refill(self, i: int, chunk: np.ndarray, seconds: float, speed: float = 1.0) -> float:
         """Queue env ``i``'s actions from a new ``chunk`` that took ``seconds``; returns
-        the seconds the env holds before the chunk's first queued action."""
+        the seconds the env holds before the chunk's first queued action. ``speed``: the
+        call's speed (adaptive policies scale the env's step limit by it from this call on)."""
         start = self.n_obs_steps - 1
         if self.execution == "sync":
             acts = list(chunk[start:start + self.n_action_steps])
@@ -202,7 +204,8 @@ class Policy:
         last = min(len(chunk), max(start + self.n_action_steps, first + delay + 1))
         acts = list(chunk[first:last])
         if self.reanchor and keep:     # the new chunk planned chunk[start:first]; old[:keep] ran instead
-            carry_seam(acts, np.sum(chunk[start:first], axis=0) - np.sum(old[:keep], axis=0), self.seam_limit)
+            limit = None if self.seam_limit is None else self.seam_limit * speed
+            carry_seam(acts, np.sum(chunk[start:first], axis=0) - np.sum(old[:keep], axis=0), limit)
         self._queue[i] = deque(old[:keep] + acts)
         self._waits[i] = deque(old_waits[:keep] + [wait] + [0.0] * (len(acts) - 1))
         self._plan[i] = list(chunk[last:])
