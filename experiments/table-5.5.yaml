@@ -16,7 +16,7 @@
 # Deviations from the seed, on purpose: dpkit's default recipe (relative EE actions, x0 prediction,
 # tiny state U-Net), where the seed recorded joint angles and trained a 63 M image policy. Further
 # training seeds: --set seed=N --out runs/table-5.5-small-seedN (N = 1, 2 published: the same
-# demonstrations and evaluation episodes; table-5.5-small-seedN.json; --until tc-rtx-rtc-spread
+# demonstrations and evaluation episodes; table-5.5-small-seedN.json; --until tc-rtx-rtc-spread-rest
 # skips this machine's profile).
 name: table-5.5
 sizes:
@@ -51,11 +51,11 @@ steps:
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-rtx-async, checkpoints: *all,
            names: *all-names,
-           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async,
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: false,
            episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-rtx-rtc, checkpoints: &guided ["teacher@10", "teacher@4", "teacher@2", "dest3/steps-3@2", "student/steps-2", "cd@3"],
            names: &guided-names [teacher-K10, teacher-K4, teacher-K2, dest3-2-steps, student-2-steps, consistency-3],
-           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc,
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, seam_spread: false,
            episodes: "${episodes}", workers: "${workers}"}
   # dpkit up to stop 38, on the same episodes:
   # async without the seam correction of relative actions, and rtc with it off and the committed
@@ -69,7 +69,8 @@ steps:
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, reanchor: false,
            rtc_finish: committed, episodes: "${episodes}", workers: "${workers}"}
   # the seam correction spread over the next actions where the env's step limit would clip it
-  # (seam_spread, off by default until it beats the plain correction on 3 training seeds)
+  # (seam_spread; tc-rtx-async and tc-rtx-rtc above keep the correction on one action, as
+  # dpkit did up to stop 40, so each policy has both on the same episodes)
   - eval: {name: tc-rtx-async-spread, checkpoints: ["teacher@10", "teacher@4", "teacher@2"],
            names: [teacher-K10, teacher-K4, teacher-K2],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: true,
@@ -82,17 +83,25 @@ steps:
            names: [teacher-K1, student-1-step, adaptive-confidence],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: true,
            episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-async-spread-rest, checkpoints: [dest3, "dest3/steps-3@2", "student/steps-2", "cd@1", "cd@3", cov],
+           names: [dest3-1-step, dest3-2-steps, student-2-steps, consistency-1, consistency-3, adaptive-coverage],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: async, seam_spread: true,
+           episodes: "${episodes}", workers: "${workers}"}
+  - eval: {name: tc-rtx-rtc-spread-rest, checkpoints: ["dest3/steps-3@2", "student/steps-2", "cd@3"],
+           names: [dest3-2-steps, student-2-steps, consistency-3],
+           variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: rtc, seam_spread: true,
+           episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-sync, checkpoints: *all,
            names: *all-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: sync,
            episodes: "${cpu_episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-async, checkpoints: *all,
            names: *all-names,
-           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: async,
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: async, seam_spread: false,
            episodes: "${cpu_episodes}", workers: "${workers}"}
   - eval: {name: tc-cpu-rtc, checkpoints: *guided,
            names: *guided-names,
-           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc,
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc, seam_spread: false,
            episodes: "${cpu_episodes}", workers: "${workers}"}
   - report: {name: report, results: [tc-rtx-sync, tc-rtx-async, tc-rtx-rtc, tc-free],
              title: "Table 5.5: time-critical push (5 s), rtx3080-seed latency profile"}
