@@ -45,6 +45,12 @@ steps:
   - eval: {name: tc-free-k, checkpoints: ["teacher@4", "teacher@2", "teacher@1"],
            names: [teacher-K4-no-latency, teacher-K2-no-latency, teacher-K1-no-latency], variant: time-critical,
            latency: none, episodes: "${episodes}", workers: "${workers}"}
+  # ... and the students when thinking is free: what distillation kept of each seed's teacher
+  # (issue 31's distillation goals, on this task)
+  - eval: {name: tc-free-students, checkpoints: [dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3"],
+           names: [dest3-1-step-no-latency, dest3-2-steps-no-latency, student-1-step-no-latency,
+                   student-2-steps-no-latency, consistency-1-no-latency, consistency-3-no-latency],
+           variant: time-critical, latency: none, episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-rtx-sync, checkpoints: &all ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
            names: &all-names [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
            variant: time-critical, latency: profile, latency_profile: "rtx3080-seed", execution: sync,
