@@ -2,17 +2,18 @@
 
     python benchmarks/execution_modes.py CKPT[@K] [CKPT[@K] ...] --out DIR [--episodes 200]
         [--latency_profile rtx3080-seed | --fixed_latency_s S] [--time_limit_s 5]
-        [--modes sync,async,rtc[,async-plain,rtc-plain,async-spread,rtc-spread]] [--publish benchmarks/results/execution_modes.json]
+        [--modes sync,async,rtc[,async-one,rtc-one,async-plain,rtc-plain]] [--publish benchmarks/results/execution_modes.json]
 
 Every policy runs the time-critical env (``--env time-critical``) with each call charged
 by a latency profile (a + b * NFE: every policy pays for its own steps), once per
 execution mode, on the same episodes (``--seed``). Prints and writes per policy and mode
 the successes, the Wilson interval, seconds held per episode, and the exact McNemar p of
-each mode against ``sync`` on the shared episodes (docs/realtime.md). ``async-plain`` and
-``rtc-plain`` run dpkit's execution up to stop 38: no seam correction of relative actions
+each mode against ``sync`` on the shared episodes (docs/realtime.md). ``async`` and ``rtc``
+are dpkit's defaults (the seam correction spread past the env's step limit); ``-one`` puts the
+whole correction on the first fresh action, as up to stop 40 (``seam_spread: false``);
+``-plain`` runs dpkit's execution up to stop 38: no seam correction of relative actions
 (``reanchor: false``), and rtc's committed positions set to their targets
-(``rtc_finish: committed``); ``-spread`` spreads a seam correction longer than the env's
-largest step over the next actions (``seam_spread: true``). ``--fixed_latency_s`` charges every call the same seconds instead.
+(``rtc_finish: committed``). ``--fixed_latency_s`` charges every call the same seconds instead.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from dpkit.eval.episodes import episode_successes
 from dpkit.eval.evaluate import evaluate
 from dpkit.stats import paired_comparison
 
-MODES = ("sync", "async", "rtc", "async-plain", "rtc-plain", "async-spread", "rtc-spread")   # docstring
+MODES = ("sync", "async", "rtc", "async-one", "rtc-one", "async-plain", "rtc-plain")   # docstring
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -58,13 +59,13 @@ def main(argv: list[str] | None = None) -> dict:
             out = args.out / f"{name}-{mode}"
             t0 = time.perf_counter()
             execution, _, tail = mode.partition("-")
-            plain, spread = tail == "plain", tail == "spread"
+            plain, one = tail == "plain", tail == "one"
             latency = ({"latency": "fixed", "fixed_latency_s": args.fixed_latency_s} if args.fixed_latency_s > 0
                        else {"latency": "profile", "latency_profile": args.latency_profile})
             s = evaluate(from_dict(EvalConfig, {
                 "checkpoints": [ckpt], "steps": [int(k)] if k else [], "out": str(out), "episodes": args.episodes,
                 "seed": args.seed, "workers": args.workers, "variant": "time-critical", **latency,
-                "execution": execution, "reanchor": not plain, "seam_spread": spread, "rtc_finish": "committed" if plain else "none",
+                "execution": execution, "reanchor": not plain, "seam_spread": not (plain or one), "rtc_finish": "committed" if plain else "none",
                 "names": [name], "env_overrides": {"time_limit_s": args.time_limit_s}, "progress": False,
                 "plots": False}))
             pol = s["policies"][0]

@@ -9,7 +9,8 @@ action's norm to ``max_ee_step`` (0.03 m). This runs the time-critical env (asyn
 profile charged per call, workers in this process so the correction can be watched) and
 counts, per K, the calls whose corrected first action is longer than the limit, the median
 and 90th percentile of the correction's norm, and the mean length the clip takes away
-(what ``seam_spread`` carries on to the next actions instead). Success is printed beside it,
+(what ``seam_spread``, the default since stop 41, carries on to the next actions instead;
+this runs with it off, to see the clip). Success is printed beside it,
 for the record only: 50 episodes do not compare policies.
 """
 
@@ -56,7 +57,7 @@ def main(argv: list[str] | None = None) -> dict:
                 "checkpoints": [args.checkpoint], "steps": [k], "out": str(args.out / f"k{k}"),
                 "episodes": args.episodes, "seed": args.seed, "workers": 0, "variant": "time-critical",
                 "latency": "profile", "latency_profile": args.latency_profile, "execution": "async",
-                "progress": False, "plots": False}))
+                "seam_spread": False, "progress": False, "plots": False}))
             corr = np.array([c for c, _ in seen])
             first = np.array([f for _, f in seen])
             over = first > limit

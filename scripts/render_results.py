@@ -222,11 +222,58 @@ def _cell(r: dict | None, ref: dict | None = None) -> str:
     return out + (f" (p {_p(_paired(ref, r))})" if ref is not None else "")
 
 
+# Table 5.5's execution modes and the recipe steps that ran them (rtx3080-seed): async and rtc
+# are dpkit's defaults since stop 41 (the seam correction spread past the step limit); "-one"
+# the correction on one action (the default up to stop 40), "-plain" none (up to stop 38).
+_T55_STEPS = {"sync": ("sync",), "async": ("async-spread", "async-spread-more", "async-spread-rest"),
+              "rtc": ("rtc-spread", "rtc-spread-rest"), "async-one": ("async",), "rtc-one": ("rtc",),
+              "async-plain": ("async-plain",), "rtc-plain": ("rtc-plain",)}
+
+
+def _t55_mode(ev: dict, mode: str, prof: str = "rtx") -> dict:
+    """One seed's results of ``mode`` by policy, merged over the steps that ran it."""
+    if prof != "rtx":           # this machine's profile ran async/rtc with the correction on one action
+        return ev.get(f"tc-{prof}-{mode.removesuffix('-one')}", {}) if mode in ("sync", "async-one", "rtc-one") else {}
+    out: dict = {}
+    for step in _T55_STEPS[mode]:
+        out |= ev.get(f"tc-rtx-{step}", {})
+    return out
+
+
+def _t55_kept(evs: dict) -> list[str]:
+    """What distillation kept of each seed's teacher: the students without latency against
+    the teacher at K = 10 without latency on the same episodes, and what distilling cost."""
+    have = {s: e["tc-free-students"] | e.get("tc-free-fast", {}) for s, e in evs.items()
+            if "tc-free-students" in e and "tc-free" in e}
+    if not have:
+        return []
+    seeds = list(have)
+    out = [f"**What distillation kept** (no latency, 500 episodes, training seeds {', '.join(map(str, seeds))}; "
+           "kept: the student's success over its own seed's teacher at K = 10 on the same episodes; cost: "
+           "distillation seconds over the teacher's training seconds, on this 2-core CPU):", "",
+           "| student | " + " | ".join(f"seed {s}: success (kept)" for s in seeds) + " | kept, mean | cost (each seed) |",
+           "|---|" + "---|" * (len(seeds) + 2)]
+    for nm in dict.fromkeys(n for e in have.values() for n in e):
+        cells, kept, cost = [], [], []
+        for s in seeds:
+            r, t = have[s].get(nm), evs[s]["tc-free"]["teacher-K10-no-latency"]
+            if r is None:
+                cells.append("—")
+                continue
+            kept.append(r["success_rate"] / t["success_rate"])
+            cells.append(f"{_pct(r['success_rate'])} ({100 * kept[-1]:.0f} %)")
+            if r.get("distill_seconds") and r.get("train_seconds"):
+                cost.append(f"{100 * r['distill_seconds'] / r['train_seconds']:.0f} %")
+        out.append(f"| {nm.removesuffix('-no-latency')} | " + " | ".join(cells) +
+                   f" | {100 * statistics.mean(kept):.0f} % | {', '.join(cost) or '—'} |")
+    return out + [""]
+
+
 def table_5_5(root: Path) -> str:
     """Issue 29's Table 5.5: every policy under each latency profile and execution mode for
-    training seed 0 (p = exact McNemar against sync on the same episodes), the same over every
-    training seed published (``--set seed=N``: table-5.5-small-seedN.json), then the goals, on
-    the mean over training seeds."""
+    training seed 0 (p = exact McNemar against sync on the same episodes), the seam correction's
+    variants and every policy over every training seed published (``--set seed=N``:
+    table-5.5-small-seedN.json), then the goals, on the mean over training seeds."""
     d = _load(root, "table-5.5-small.json")
     files = {0: d} | {int(f.stem.rsplit("seed", 1)[1]): json.loads(f.read_text())
                       for f in sorted((root / "benchmarks" / "results").glob("table-5.5-small-seed*.json"))}
@@ -236,23 +283,23 @@ def table_5_5(root: Path) -> str:
     free = ev.get("tc-free", {}).get("teacher-K10-no-latency")
     lines = []
     for prof, label in (("rtx", "`rtx3080-seed` profile"), ("cpu", "this machine's profile (2-core CPU)")):
-        sync, asy, rtc, plain = (ev.get(f"tc-{prof}-{m}", {}) for m in ("sync", "async", "rtc", "async-plain"))
+        sync = _t55_mode(ev, "sync", prof)
         if not sync:
             continue
+        spread = bool(_t55_mode(ev, "async", prof))
+        asy, rtc = (_t55_mode(ev, m if spread else f"{m}-one", prof) for m in ("async", "rtc"))
+        how = ("async and rtc as dpkit runs them by default, the seam correction spread past the step limit"
+               if spread else "async and rtc with the seam correction on one action, as up to stop 40")
         n = d["evaluations"][f"tc-{prof}-sync"]["episodes"]
-        head = " async, no seam correction (p vs async) |" if plain else ""
-        lines += [f"**{label}**, {n} episodes (training seed 0):", "",
-                  f"| policy | charged per call [ms] | sync | async (p vs sync) | rtc (p vs sync) |{head}",
-                  "|---|---|---|---|---|" + ("---|" if plain else "")]
+        lines += [f"**{label}**, {n} episodes (training seed 0; {how}):", "",
+                  "| policy | charged per call [ms] | sync | async (p vs sync) | rtc (p vs sync) |",
+                  "|---|---|---|---|---|"]
         for name, r in sync.items():
             sim = (r.get("sim_latency_ms") or {}).get("mean")
             rtc_cell = _cell(rtc[name], r) if name in rtc else \
                 "= async (not guidable)" if r["kind"] == "adaptive" else "= async (1 step)"
-            more = ""
-            if plain:
-                more = f" {_cell(plain[name], asy.get(name)) if name in plain and name in asy else '—'} |"
             lines.append(f"| {name} | {'—' if sim is None else f'{sim:.0f}'} | {_cell(r)} | "
-                         f"{_cell(asy.get(name), r)} | {rtc_cell} |{more}")
+                         f"{_cell(asy.get(name), r)} | {rtc_cell} |")
         lines.append("")
     if free:
         more = ev.get("tc-free-k", {})
@@ -266,9 +313,10 @@ def table_5_5(root: Path) -> str:
                 f"K = {nm.split('-')[1][1:]} {_over_seeds([f[nm]['success_rate'] for f in frees if nm in f])}"
                 for nm in names) + ".", ""]
 
+    lines += _t55_kept(evs)
+
     def rates(mode: str, name: str) -> list[float]:
-        return [e[f"tc-rtx-{mode}"][name]["success_rate"] for e in evs.values()
-                if name in e.get(f"tc-rtx-{mode}", {})]
+        return [m[name]["success_rate"] for m in (_t55_mode(e, mode) for e in evs.values()) if name in m]
 
     def mean(mode: str, name: str) -> float:
         r = rates(mode, name)
@@ -280,8 +328,12 @@ def table_5_5(root: Path) -> str:
 
     def diffs(mode: str, name: str) -> list[float]:
         """(mode - sync) of each training seed that ran both."""
-        return [e[f"tc-rtx-{mode}"][name]["success_rate"] - e["tc-rtx-sync"][name]["success_rate"]
-                for e in evs.values() if name in e.get(f"tc-rtx-{mode}", {}) and name in e.get("tc-rtx-sync", {})]
+        out = []
+        for e in evs.values():
+            a, b = _t55_mode(e, mode), _t55_mode(e, "sync")
+            if name in a and name in b:
+                out.append(a[name]["success_rate"] - b[name]["success_rate"])
+        return out
 
     def gain(mode: str, name: str) -> str:
         both = diffs(mode, name)
@@ -292,37 +344,37 @@ def table_5_5(root: Path) -> str:
         return statistics.mean(both) if both else float("nan")
 
     variants = [(v, base, label) for v, base, label in (
-        ("async-plain", "async", "async without the seam correction"),
-        ("rtc-plain", "rtc", "rtc as up to stop 38 (no correction, committed positions set)"),
-        ("async-spread", "async", "async, correction spread past the step limit"),
-        ("async-spread-more", "async", "async, correction spread past the step limit"),
-        ("rtc-spread", "rtc", "rtc, correction spread past the step limit"))
-        if any(f"tc-rtx-{v}" in e for e in evs.values())]
+        ("async", "async-one", "async: spread past the step limit (default) vs on one action"),
+        ("rtc", "rtc-one", "rtc: spread past the step limit (default) vs on one action"),
+        ("async-plain", "async-one", "async: no correction (up to stop 38) vs on one action"),
+        ("rtc-plain", "rtc-one", "rtc as up to stop 38 (no correction, committed positions set) vs on one action"))
+        if any(_t55_mode(e, v) for e in evs.values())]
     if variants:
-        lines += ["**The seam correction** (`rtx3080-seed`, 500 episodes each; each variant against the mode "
-                  "it varies on the same episodes; mean over the training seeds that ran both (each seed's "
-                  "difference, in points)):", "",
-                  "| variant | policy | success | the mode it varies | difference (each seed) |", "|---|---|---|---|---|"]
+        lines += ["**The seam correction** (`rtx3080-seed`, 500 episodes each; each variant against the "
+                  "correction on one action, on the same episodes; mean over the training seeds that ran both "
+                  "(each seed's difference, in points)):", "",
+                  "| variant | policy | success | on one action | difference (each seed) |", "|---|---|---|---|---|"]
         for v, base, label in variants:
-            names = dict.fromkeys(nm for e in evs.values() for nm in e.get(f"tc-rtx-{v}", {}))
+            names = dict.fromkeys(nm for e in evs.values() for nm in _t55_mode(e, v))
             for nm in names:
-                pairs = [(e[f"tc-rtx-{v}"][nm]["success_rate"], e[f"tc-rtx-{base}"][nm]["success_rate"])
-                         for e in evs.values() if nm in e.get(f"tc-rtx-{v}", {}) and nm in e.get(f"tc-rtx-{base}", {})]
+                pairs = [(a[nm]["success_rate"], b[nm]["success_rate"]) for a, b in
+                         ((_t55_mode(e, v), _t55_mode(e, base)) for e in evs.values()) if nm in a and nm in b]
                 if not pairs:
                     continue
-                d = [a - b for a, b in pairs]
-                lines.append(f"| {label} | {nm} | {_pct(statistics.mean(a for a, _ in pairs))} | "
-                             f"{base} {_pct(statistics.mean(b for _, b in pairs))} | "
+                d = [x - y for x, y in pairs]
+                lines.append(f"| {label} | {nm} | {_pct(statistics.mean(x for x, _ in pairs))} | "
+                             f"{_pct(statistics.mean(y for _, y in pairs))} | "
                              f"{100 * statistics.mean(d):+.1f} ({', '.join(f'{100 * x:+.1f}' for x in d)}) |")
         lines.append("")
     rs = ev.get("tc-rtx-sync", {})
     if len(files) > 1 and rs:
         seeds = ", ".join(str(s) for s in files)
-        lines += [f"**Over training seeds** ({seeds}; `rtx3080-seed`, 500 episodes each; mean ± sd (each seed), "
-                  "gain: mean over seeds of the paired difference, in points (seeds)):", "",
+        lines += [f"**Over training seeds** ({seeds}; `rtx3080-seed`, 500 episodes each; async and rtc as dpkit "
+                  "runs them by default; mean ± sd (each seed), gain: mean over seeds of the paired difference, "
+                  "in points (seeds)):", "",
                   "| policy | sync | async | rtc | async − sync | rtc − sync |", "|---|---|---|---|---|---|"]
         for name in rs:
-            same = name not in evs[0].get("tc-rtx-rtc", {})        # 1 step or not guidable: rtc is async
+            same = name not in _t55_mode(evs[0], "rtc-one")     # 1 step or not guidable: rtc is async
             lines.append(f"| {name} | {cell('sync', name)} | {cell('async', name)} | "
                          f"{'= async' if same else cell('rtc', name)} | {gain('async', name)} | "
                          f"{'= async' if same else gain('rtc', name)} |")
@@ -346,8 +398,8 @@ def table_5_5(root: Path) -> str:
                  ("async loses ≤ 1 point for the 1-step student", s_gain >= -0.01, f"{100 * s_gain:+.1f} points"),
                  ("adaptive beats the best fixed K by ≥ 3 points", adapt - fixed >= 0.03,
                   f"{adapt_name} {_pct(adapt)} vs {fixed_name} {_pct(fixed)} %")]
-        lines.append(f"Goals (`rtx3080-seed`, mean over the training seeds that ran each mode; a gain: over "
-                     "the seeds that ran both modes; best of sync and async where a policy has both): "
+        lines.append(f"Goals (`rtx3080-seed`, async and rtc by default; mean over the training seeds that ran each "
+                     "mode; a gain: over the seeds that ran both modes; best of sync and async where a policy has both): "
                      + "; ".join(f"{w}: **{'met' if ok else 'missed'}** ({fig})" for w, ok, fig in goals) + ".")
     return "\n".join(lines) + "\n"
 

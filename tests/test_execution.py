@@ -202,7 +202,7 @@ def test_eval_async_and_rtc_run_and_hold_less_than_sync(tiny_policy, tmp_path, c
         pol = json.loads((tmp_path / mode / "summary.json").read_text())["policies"][0]
         assert pol["execution"] == mode
         assert pol["reanchor"] is (mode != "sync")             # relative EE actions: the seam corrected
-        assert pol["seam_spread"] is False                     # off unless asked
+        assert pol["seam_spread"] is (mode != "sync")          # spread past the step limit by default
         assert pol["sim_latency_ms"]["mean"] > 0               # every call charged by the profile
         held[mode] = pol["held_s"]
     assert held["async"] < held["sync"] and held["rtc"] < held["sync"]
@@ -228,8 +228,10 @@ def test_seam_clipping_benchmark_and_spread_mode_run(tiny_policy, tmp_path):
     assert row["correction_m_p90"] >= row["correction_m_p50"] >= 0.0
     assert json.loads((tmp_path / "clip" / "seam_clipping.json").read_text())["max_ee_step_m"] == 0.03
     modes = load_repo_script("benchmarks/execution_modes.py")
-    out = modes.main([str(tiny_policy) + "@2", "--episodes", "2", "--workers", "0", "--modes", "async,async-spread",
+    out = modes.main([str(tiny_policy) + "@2", "--episodes", "2", "--workers", "0", "--modes", "async,async-one",
                       "--out", str(tmp_path / "modes")])
-    assert [r["execution"] for r in out["rows"]] == ["async", "async-spread"]
-    pol = json.loads((tmp_path / "modes" / "policy-k2-async-spread" / "summary.json").read_text())["policies"][0]
+    assert [r["execution"] for r in out["rows"]] == ["async", "async-one"]
+    pol = json.loads((tmp_path / "modes" / "policy-k2-async" / "summary.json").read_text())["policies"][0]
     assert pol["seam_spread"] is True and pol["reanchor"] is True
+    one = json.loads((tmp_path / "modes" / "policy-k2-async-one" / "summary.json").read_text())["policies"][0]
+    assert one["seam_spread"] is False and one["reanchor"] is True

@@ -58,3 +58,24 @@ def test_unknown_blocks_and_missing_files_are_errors(tmp_path):
     (repo / "benchmarks" / "results" / "defaults_ablation.json").unlink()
     with pytest.raises(SystemExit, match="defaults_ablation.json is missing"):
         render.main(["--check"], root=repo)
+
+
+def test_table_5_5_reads_the_default_execution_from_the_spread_steps():
+    ev = {"tc-rtx-sync": {"a": 1}, "tc-rtx-async": {"a": 2}, "tc-rtx-async-spread": {"a": 3},
+          "tc-rtx-async-spread-rest": {"b": 4}, "tc-cpu-async": {"a": 5}}
+    assert render._t55_mode(ev, "async") == {"a": 3, "b": 4}        # the default: spread, merged over steps
+    assert render._t55_mode(ev, "async-one") == {"a": 2}              # the correction on one action
+    assert render._t55_mode(ev, "async-one", "cpu") == {"a": 5}
+    assert render._t55_mode(ev, "async", "cpu") == {} and render._t55_mode(ev, "rtc") == {}
+
+
+def test_table_5_5_kept_is_each_student_over_its_own_seed_s_teacher():
+    def r(rate, **kw):
+        return {"success_rate": rate, **kw}
+    evs = {0: {"tc-free": {"teacher-K10-no-latency": r(0.8)},
+               "tc-free-students": {"s-1-step-no-latency": r(0.76, distill_seconds=30.0, train_seconds=300.0)}},
+           1: {"tc-free": {"teacher-K10-no-latency": r(0.5)},
+               "tc-free-students": {"s-1-step-no-latency": r(0.5, distill_seconds=60.0, train_seconds=300.0)}}}
+    rows = render._t55_kept(evs)
+    assert rows[-2] == "| s-1-step | 76.0 (95 %) | 50.0 (100 %) | 98 % | 10 %, 20 % |"
+    assert render._t55_kept({0: {"tc-free": {}}}) == []

@@ -64,8 +64,9 @@ class EvalConfig:
     # it planned for the steps of the call minus what the robot executed (docs/realtime.md)
     reanchor: bool = True
     # reanchor: spread a correction longer than the env's largest step over the next fresh
-    # actions instead of letting the env clip it (docs/realtime.md)
-    seam_spread: bool = False
+    # actions instead of letting the env clip it (docs/realtime.md; the default since stop 41,
+    # false: the correction on the first fresh action alone, as up to stop 40)
+    seam_spread: bool = True
     # rtc: the finished chunk as the network made it (none), its committed positions set to
     # the executed actions (committed: dpkit up to stop 38), or blended by weight (all)
     rtc_finish: str = "none"

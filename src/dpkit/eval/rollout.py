@@ -38,7 +38,7 @@ def _latency(cfg: PushCubeConfig, measured_s: float, call: dict, profile: dict |
 
 def run_group(policy, envs: list, episodes: list[tuple[int, int]], steps: int | None = None,
               keep_trajectory: bool = True, execution: str = "sync", reanchor: bool = True,
-              seam_spread: bool = False, rtc_finish: str = "none", video=None):
+              seam_spread: bool = True, rtc_finish: str = "none", video=None):
     """Run ``episodes`` [(index, seed), ...] in ``envs`` (one each); yield one result dict
     per episode as it ends. ``video``: a frame hook (:class:`dpkit.eval.video.EpisodeVideos`)
     told of every step of the episodes it ``wants``; the others never see it. ``reanchor``:
