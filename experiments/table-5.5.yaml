@@ -51,11 +51,15 @@ steps:
            names: [dest3-1-step-no-latency, dest3-2-steps-no-latency, student-1-step-no-latency,
                    student-2-steps-no-latency, consistency-1-no-latency, consistency-3-no-latency],
            variant: time-critical, latency: none, episodes: "${episodes}", workers: "${workers}"}
-  # dpkit's default student at 0.03 x the seed's epochs (about a tenth of the teacher's training
-  # time: the issue's cost goal) instead of 0.1 x
+  # dpkit's default student at 0.03 and 0.02 x the seed's epochs (about a tenth of the teacher's
+  # training time: the issue's cost goal) instead of 0.1 x
   - distill: {name: student-fast, teacher: teacher, epochs_scale: 0.03, seed: "${seed}"}
   - eval: {name: tc-free-fast, checkpoints: [student-fast, "student-fast/steps-2"],
            names: [student-fast-1-step-no-latency, student-fast-2-steps-no-latency],
+           variant: time-critical, latency: none, episodes: "${episodes}", workers: "${workers}"}
+  - distill: {name: student-faster, teacher: teacher, epochs_scale: 0.02, seed: "${seed}"}
+  - eval: {name: tc-free-faster, checkpoints: [student-faster, "student-faster/steps-2"],
+           names: [student-faster-1-step-no-latency, student-faster-2-steps-no-latency],
            variant: time-critical, latency: none, episodes: "${episodes}", workers: "${workers}"}
   - eval: {name: tc-rtx-sync, checkpoints: &all ["teacher@10", "teacher@4", "teacher@2", "teacher@1", dest3, "dest3/steps-3@2", student, "student/steps-2", "cd@1", "cd@3", cov, conf],
            names: &all-names [teacher-K10, teacher-K4, teacher-K2, teacher-K1, dest3-1-step, dest3-2-steps, student-1-step, student-2-steps, consistency-1, consistency-3, adaptive-coverage, adaptive-confidence],
