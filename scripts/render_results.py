@@ -243,8 +243,8 @@ def _t55_mode(ev: dict, mode: str, prof: str = "rtx") -> dict:
 def _t55_kept(evs: dict) -> list[str]:
     """What distillation kept of each seed's teacher: the students without latency against
     the teacher at K = 10 without latency on the same episodes, and what distilling cost."""
-    have = {s: e["tc-free-students"] | e.get("tc-free-fast", {}) for s, e in evs.items()
-            if "tc-free-students" in e and "tc-free" in e}
+    have = {s: e["tc-free-students"] | e.get("tc-free-fast", {}) | e.get("tc-free-faster", {})
+            for s, e in evs.items() if "tc-free-students" in e and "tc-free" in e}
     if not have:
         return []
     seeds = list(have)
