@@ -119,5 +119,14 @@ steps:
            names: *guided-names,
            variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc, seam_spread: false,
            episodes: "${cpu_episodes}", workers: "${workers}"}
+  # ... and with dpkit's default execution since stop 41 (the seam correction spread)
+  - eval: {name: tc-cpu-async-spread, checkpoints: *all,
+           names: *all-names,
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: async, seam_spread: true,
+           episodes: "${cpu_episodes}", workers: "${workers}"}
+  - eval: {name: tc-cpu-rtc-spread, checkpoints: *guided,
+           names: *guided-names,
+           variant: time-critical, latency: profile, latency_profile: "${cpu_profile}", execution: rtc, seam_spread: true,
+           episodes: "${cpu_episodes}", workers: "${workers}"}
   - report: {name: report, results: [tc-rtx-sync, tc-rtx-async, tc-rtx-rtc, tc-free],
              title: "Table 5.5: time-critical push (5 s), rtx3080-seed latency profile"}

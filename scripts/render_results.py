@@ -231,12 +231,11 @@ _T55_STEPS = {"sync": ("sync",), "async": ("async-spread", "async-spread-more", 
 
 
 def _t55_mode(ev: dict, mode: str, prof: str = "rtx") -> dict:
-    """One seed's results of ``mode`` by policy, merged over the steps that ran it."""
-    if prof != "rtx":           # this machine's profile ran async/rtc with the correction on one action
-        return ev.get(f"tc-{prof}-{mode.removesuffix('-one')}", {}) if mode in ("sync", "async-one", "rtc-one") else {}
+    """One seed's results of ``mode`` by policy, merged over the steps that ran it (this
+    machine's profile, ``cpu``, ran each mode in one step: ``tc-cpu-async-spread`` ...)."""
     out: dict = {}
-    for step in _T55_STEPS[mode]:
-        out |= ev.get(f"tc-rtx-{step}", {})
+    for step in (_T55_STEPS[mode] if prof == "rtx" else (_T55_STEPS[mode][0],)):
+        out |= ev.get(f"tc-{prof}-{step}", {})
     return out
 
 

@@ -67,6 +67,8 @@ def test_table_5_5_reads_the_default_execution_from_the_spread_steps():
     assert render._t55_mode(ev, "async-one") == {"a": 2}              # the correction on one action
     assert render._t55_mode(ev, "async-one", "cpu") == {"a": 5}
     assert render._t55_mode(ev, "async", "cpu") == {} and render._t55_mode(ev, "rtc") == {}
+    ev["tc-cpu-async-spread"] = {"a": 6}
+    assert render._t55_mode(ev, "async", "cpu") == {"a": 6}
 
 
 def test_table_5_5_kept_is_each_student_over_its_own_seed_s_teacher():
