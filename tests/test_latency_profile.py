@@ -31,6 +31,20 @@ def test_fit_recovers_a_line_and_refuses_one_step_count(tmp_path):
         load_profile("no-such-gpu")
 
 
+def test_dpkit_profile_measures_and_saves_a_profile_eval_reads(tiny_policy, tmp_path, capsys):
+    out = tmp_path / "here.json"
+    code, stdout, err = run_cli(["profile", str(tiny_policy), "--steps", "1,4", "--runs", "2", "--name", "here",
+                                 "--out", str(out)], capsys)
+    assert code == 0, err
+    assert "K=  4 (NFE 4)" in stdout and f"wrote {out}" in stdout
+    prof = load_profile(str(out))
+    assert prof["name"] == "here" and prof["a_s"] >= 0 and prof["b_s"] >= 0
+    saved = json.loads(out.read_text())
+    assert [s[0] for s in saved["samples"]] == [1, 4] and all(s[2] > 0 for s in saved["samples"])
+    code, _, err = run_cli(["profile", str(tiny_policy), "--steps", "2", "--out", str(tmp_path / "x.json")], capsys)
+    assert code == 2 and "two or more step counts" in err
+
+
 @pytest.mark.slow
 def test_profile_latency_charges_each_call_its_own_steps(tiny_policy, tmp_path, capsys):
     """Every call of a K-step policy costs a + b K: the episode's simulated time is its

@@ -59,6 +59,7 @@ STEPS: dict[str, Step] = {
     "eval": Step("closed-loop evaluation of policies",
                  "dpkit.eval.config:EvalConfig", "dpkit.eval.evaluate:evaluate", inputs=("checkpoints",)),
     "serve": Step("serve a policy checkpoint over ZeroMQ (for eval --remote and other frameworks)"),
+    "profile": Step("measure this machine's latency profile (a + b * NFE per call) for --latency profile"),
     "report": Step("Markdown + HTML report comparing evaluation results",
                    "dpkit.report.report:ReportConfig", "dpkit.report.report:write_report",
                    inputs=("results", "scores"), progress=False),
