@@ -235,3 +235,26 @@ def test_seam_clipping_benchmark_and_spread_mode_run(tiny_policy, tmp_path):
     assert pol["seam_spread"] is True and pol["reanchor"] is True
     one = json.loads((tmp_path / "modes" / "policy-k2-async-one" / "summary.json").read_text())["policies"][0]
     assert one["seam_spread"] is False and one["reanchor"] is True
+
+
+def test_resuming_ignores_only_the_options_that_cannot_change_the_episodes(tmp_path):
+    from dpkit.config import DpkitError, save_config
+    from dpkit.eval.config import EvalConfig
+    from dpkit.eval.evaluate import _check_resumable
+    saved = tmp_path / "eval_config.yaml"
+
+    def cfg(**kw):
+        return EvalConfig(checkpoints=["c"], out=str(tmp_path), **kw)
+
+    save_config(cfg(execution="sync", seam_spread=False), saved)   # a sync run from before the new default
+    _check_resumable(saved, cfg(execution="sync"))                 # sync has no seam: it resumes
+    with pytest.raises(DpkitError, match="execution=sync"):
+        _check_resumable(saved, cfg(execution="async"))
+    save_config(cfg(execution="async", seam_spread=False), saved)
+    with pytest.raises(DpkitError, match="seam_spread=False"):     # the spread acts under async: refused
+        _check_resumable(saved, cfg(execution="async"))
+    save_config(cfg(execution="async", reanchor=False, seam_spread=False), saved)
+    _check_resumable(saved, cfg(execution="async", reanchor=False))  # nothing to spread without the correction
+    save_config(cfg(execution="rtc", rtc_finish="committed"), saved)
+    with pytest.raises(DpkitError, match="rtc_finish=committed"):
+        _check_resumable(saved, cfg(execution="rtc"))

@@ -37,15 +37,28 @@ _SAME_EPISODES = {"episodes": None, "seed": None, "group": None, "vary": [], "va
                   "reanchor": True, "seam_spread": False, "rtc_finish": "none"}
 
 
+def _moot(v: dict) -> set[str]:
+    """Execution options that cannot change these episodes: sync has no seam and no rtc,
+    no seam correction has nothing to spread, only rtc has a finish."""
+    if v.get("execution") == "sync":
+        return {"reanchor", "seam_spread", "rtc_finish"}
+    return ({"seam_spread"} if not v.get("reanchor") else set()) | ({"rtc_finish"} if v.get("execution") != "rtc" else set())
+
+
 def _check_resumable(saved: Path, cfg: EvalConfig) -> None:
-    """A folder holding another evaluation's episodes is refused (or they would mix)."""
+    """A folder holding another evaluation's episodes is refused (or they would mix);
+    options that do not act on them (:func:`_moot`, e.g. a new default for async's seam
+    under sync) are not compared."""
     old = load_recipe(saved)
     for key, default in _SAME_EPISODES.items():
         if default is not None:
             old.setdefault(key, default)     # written before the option existed
-        if old.get(key) != getattr(cfg, key):
+    now = {key: getattr(cfg, key) for key in _SAME_EPISODES}
+    moot = _moot(old) & _moot(now)
+    for key in _SAME_EPISODES:
+        if key not in moot and old.get(key) != now[key]:
             raise DpkitError(f"{saved.parent} holds an evaluation with {key}={old.get(key)} "
-                             f"(now {getattr(cfg, key)}); use another --out")
+                             f"(now {now[key]}); use another --out")
 
 
 def _prior_summaries(path: Path) -> dict[str, dict]:
