@@ -3,7 +3,7 @@
     python benchmarks/latency_profile.py CKPT [--steps 1,2,4,10] [--runs 20] [--threads 1]
         [--name cpu-here] [--out benchmarks/results/latency_profile_cpu.json]
 
-The same as ``dpkit profile CKPT --out FILE`` (:func:`dpkit.eval.latency.measure_profile`),
+The same as ``dpkit profile CKPT --out FILE`` (:func:`dpkit.eval.profiling.measure_profile`),
 with the repository's results folder as the default output: times ``predict_chunk`` at
 batch 1 for every K of ``--steps`` and fits ``a + b * NFE``. Run it alone.
 """

@@ -29,7 +29,7 @@ class Config:
 
 
 def run(cfg: Config) -> int:
-    from dpkit.eval.latency import measure_profile
+    from dpkit.eval.profiling import measure_profile
     prof = measure_profile(cfg.checkpoint, list(cfg.steps), cfg.runs, cfg.threads, cfg.name,
                            log=lambda line: print(line, flush=True))
     print(f"profile {cfg.name}: a = {1000 * prof['a_s']:.2f} ms, b = {1000 * prof['b_s']:.2f} ms per NFE")
