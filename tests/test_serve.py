@@ -314,7 +314,7 @@ def start_server(ckpt, *extra):
     """``dpkit serve CKPT --port 0`` in a subprocess: (process, HOST:PORT)."""
     proc = subprocess.Popen([sys.executable, "-m", "dpkit", "serve", str(ckpt), "--port", "0", "--threads", "1",
                              *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+                            env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONFAULTHANDLER": "1"})
     line = proc.stdout.readline()
     assert line.startswith(f"serving {ckpt} on tcp://127.0.0.1:") and line.rstrip().endswith(
         f"(protocol {PROTOCOL})"), line + proc.stderr.read()
@@ -323,7 +323,16 @@ def start_server(ckpt, *extra):
 
 def stop_server(proc, sig=signal.SIGINT):
     proc.send_signal(sig)                          # Ctrl-C (or SIGTERM): a clean stop
-    _, err = proc.communicate(timeout=20)
+    try:
+        _, err = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:              # say what the server was doing, then end it
+        proc.send_signal(signal.SIGABRT)           # PYTHONFAULTHANDLER: every thread's traceback
+        try:
+            _, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+        raise AssertionError(f"dpkit serve did not stop within 20 s of {sig!r}; its stderr:\n{err}") from None
     assert proc.returncode == 0 and "stopped" in err, err
 
 
