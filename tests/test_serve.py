@@ -314,7 +314,11 @@ def start_server(ckpt, *extra):
     """``dpkit serve CKPT --port 0`` in a subprocess: (process, HOST:PORT)."""
     proc = subprocess.Popen([sys.executable, "-m", "dpkit", "serve", str(ckpt), "--port", "0", "--threads", "1",
                              *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONFAULTHANDLER": "1"})
+                            env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONFAULTHANDLER": "1"},
+                            # Ctrl-C reaches the server however the tests were started: a shell's
+                            # background job (`bash scripts/test.sh &`) ignores SIGINT, and its
+                            # children inherit that, so the stop below would never come
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     line = proc.stdout.readline()
     assert line.startswith(f"serving {ckpt} on tcp://127.0.0.1:") and line.rstrip().endswith(
         f"(protocol {PROTOCOL})"), line + proc.stderr.read()
