@@ -314,8 +314,10 @@ def table_5_5(root: Path) -> str:
 
     lines += _t55_kept(evs)
 
+    by_seed = [{m: _t55_mode(e, m) for m in _T55_STEPS} for e in evs.values()]   # each seed's modes, merged once
+
     def rates(mode: str, name: str) -> list[float]:
-        return [m[name]["success_rate"] for m in (_t55_mode(e, mode) for e in evs.values()) if name in m]
+        return [b[mode][name]["success_rate"] for b in by_seed if name in b[mode]]
 
     def mean(mode: str, name: str) -> float:
         r = rates(mode, name)
@@ -325,14 +327,14 @@ def table_5_5(root: Path) -> str:
         r = rates(mode, name)
         return _over_seeds(r) if r else "—"
 
+    def pairs(mode: str, base: str, name: str) -> list[tuple[float, float]]:
+        """(mode, base) success of each training seed that ran both."""
+        return [(b[mode][name]["success_rate"], b[base][name]["success_rate"])
+                for b in by_seed if name in b[mode] and name in b[base]]
+
     def diffs(mode: str, name: str) -> list[float]:
         """(mode - sync) of each training seed that ran both."""
-        out = []
-        for e in evs.values():
-            a, b = _t55_mode(e, mode), _t55_mode(e, "sync")
-            if name in a and name in b:
-                out.append(a[name]["success_rate"] - b[name]["success_rate"])
-        return out
+        return [x - y for x, y in pairs(mode, "sync", name)]
 
     def gain(mode: str, name: str) -> str:
         both = diffs(mode, name)
@@ -347,22 +349,21 @@ def table_5_5(root: Path) -> str:
         ("rtc", "rtc-one", "rtc: spread past the step limit (default) vs on one action"),
         ("async-plain", "async-one", "async: no correction (up to stop 38) vs on one action"),
         ("rtc-plain", "rtc-one", "rtc as up to stop 38 (no correction, committed positions set) vs on one action"))
-        if any(_t55_mode(e, v) for e in evs.values())]
+        if any(b[v] for b in by_seed)]
     if variants:
         lines += ["**The seam correction** (`rtx3080-seed`, 500 episodes each; each variant against the "
                   "correction on one action, on the same episodes; mean over the training seeds that ran both "
                   "(each seed's difference, in points)):", "",
                   "| variant | policy | success | on one action | difference (each seed) |", "|---|---|---|---|---|"]
         for v, base, label in variants:
-            names = dict.fromkeys(nm for e in evs.values() for nm in _t55_mode(e, v))
+            names = dict.fromkeys(nm for b in by_seed for nm in b[v])
             for nm in names:
-                pairs = [(a[nm]["success_rate"], b[nm]["success_rate"]) for a, b in
-                         ((_t55_mode(e, v), _t55_mode(e, base)) for e in evs.values()) if nm in a and nm in b]
-                if not pairs:
+                both = pairs(v, base, nm)
+                if not both:
                     continue
-                d = [x - y for x, y in pairs]
-                lines.append(f"| {label} | {nm} | {_pct(statistics.mean(x for x, _ in pairs))} | "
-                             f"{_pct(statistics.mean(y for _, y in pairs))} | "
+                d = [x - y for x, y in both]
+                lines.append(f"| {label} | {nm} | {_pct(statistics.mean(x for x, _ in both))} | "
+                             f"{_pct(statistics.mean(y for _, y in both))} | "
                              f"{100 * statistics.mean(d):+.1f} ({', '.join(f'{100 * x:+.1f}' for x in d)}) |")
         lines.append("")
     rs = ev.get("tc-rtx-sync", {})
@@ -373,7 +374,7 @@ def table_5_5(root: Path) -> str:
                   "in points (seeds)):", "",
                   "| policy | sync | async | rtc | async − sync | rtc − sync |", "|---|---|---|---|---|---|"]
         for name in rs:
-            same = name not in _t55_mode(evs[0], "rtc-one")     # 1 step or not guidable: rtc is async
+            same = name not in by_seed[0]["rtc-one"]     # 1 step or not guidable: rtc is async
             lines.append(f"| {name} | {cell('sync', name)} | {cell('async', name)} | "
                          f"{'= async' if same else cell('rtc', name)} | {gain('async', name)} | "
                          f"{'= async' if same else gain('rtc', name)} |")

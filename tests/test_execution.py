@@ -105,12 +105,16 @@ def test_carry_seam_spreads_what_the_step_limit_would_clip():
     np.testing.assert_allclose(last[0], [0.06, 0.0])
 
 
-def test_seam_limit_spreads_the_correction_over_the_fresh_actions():
-    spread = Counting()
-    spread.execution, spread.control_dt, spread.reanchor, spread.seam_limit = "async", 0.05, True, 10.0
-    spread.reset(1, [0])
+def _spread_run(policy, seam_limit):
+    """14 async actions of ``policy`` with the seam correction and ``seam_limit``, 0.12 s a call."""
+    policy.execution, policy.control_dt, policy.reanchor, policy.seam_limit = "async", 0.05, True, seam_limit
+    policy.reset(1, [0])
     obs = {"ee_pos": np.zeros((1, 3), np.float32)}
-    acts = [spread.act(obs, latency=lambda call: 0.12)[0] for _ in range(14)]
+    return [policy.act(obs, latency=lambda call: 0.12)[0] for _ in range(14)]
+
+
+def test_seam_limit_spreads_the_correction_over_the_fresh_actions():
+    acts = _spread_run(Counting(), 10.0)
     # correction (3, -15) on (2,4) gives (5, -11), norm 12.1 > 10: scaled to 10, the rest carried
     first = np.array([5.0, -11.0]) * (10.0 / np.hypot(5.0, 11.0))
     np.testing.assert_allclose(acts[8], first, rtol=1e-5)
@@ -129,11 +133,7 @@ class Slowed(Counting):
 
 def test_seam_limit_follows_the_speed_the_call_chose():
     # seam_limit 20 at speed 0.5 is the limit 10 of the test above: the same actions
-    slow = Slowed()
-    slow.execution, slow.control_dt, slow.reanchor, slow.seam_limit = "async", 0.05, True, 20.0
-    slow.reset(1, [0])
-    obs = {"ee_pos": np.zeros((1, 3), np.float32)}
-    acts = [slow.act(obs, latency=lambda call: 0.12)[0] for _ in range(14)]
+    acts = _spread_run(Slowed(), 20.0)
     first = np.array([5.0, -11.0]) * (10.0 / np.hypot(5.0, 11.0))
     np.testing.assert_allclose(acts[8], first, rtol=1e-5)
     np.testing.assert_allclose(acts[9], np.array([5.0, -11.0]) - first + np.array([2.0, 5.0]), rtol=1e-5)

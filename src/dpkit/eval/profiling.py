@@ -3,10 +3,19 @@ checkpoint at several step counts, fitted to ``a + b * NFE`` (:mod:`dpkit.eval.l
 
 from __future__ import annotations
 
+import statistics
+import time
+
 import numpy as np
+import torch
 
 from dpkit.config import DpkitError
+from dpkit.envs.push_cube import PushCubeEnv
+from dpkit.eval.config import EvalConfig, env_config_for
 from dpkit.eval.latency import fit_profile
+from dpkit.factory import load_policy
+from dpkit.policy.checkpoint import read_meta
+from dpkit.provenance import versions
 
 
 def measure_profile(checkpoint: str, steps: list[int], runs: int = 20, threads: int = 1,
@@ -15,17 +24,6 @@ def measure_profile(checkpoint: str, steps: list[int], runs: int = 20, threads: 
     for every K of ``steps`` (3 warm-up calls, then the median of ``runs``) and fit
     ``a + b * NFE``: this machine's profile, as ``--latency profile --latency_profile FILE``
     reads it. Run alone: other jobs inflate it."""
-    import statistics
-    import time
-
-    import torch
-
-    from dpkit.envs.push_cube import PushCubeEnv
-    from dpkit.eval.config import EvalConfig, env_config_for
-    from dpkit.factory import load_policy
-    from dpkit.policy.checkpoint import read_meta
-    from dpkit.provenance import versions
-
     if len(set(steps)) < 2 or min(steps) < 1:
         raise DpkitError(f"a latency profile needs two or more step counts >= 1 (got {steps})")
     if runs < 1 or threads < 1:
