@@ -31,6 +31,12 @@ def _wait_for(cond, timeout=60.0, proc=None):
     return False
 
 
+def _popen(cmd):
+    # SIGINT at its default in the child: a suite run as a shell background job ignores it
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
 def _n_episodes(path) -> int:
     try:
         return EpisodeStore.open(path).n_episodes
@@ -61,9 +67,11 @@ def _state_store(path, episodes=3, T=20, zeros=False):
 # ---------------------------------------------------------------- 1. the write lock
 @pytest.mark.slow
 def test_concurrent_record_second_refused(tmp_path, capsys):
+    # the first writer asks for far more episodes than it gets time for, so it is still
+    # writing when the second tries however fast the machine (4 episodes once ended first);
+    # Ctrl-C then ends it the way a user would
     out = tmp_path / "same.zarr"
-    first = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "4"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = _popen(RECORD + ["--out", str(out), "--episodes", "500"])
     try:
         assert _wait_for(lambda: (out / LOCK).is_file(), proc=first), first.communicate()
         second = subprocess.run(RECORD + ["--out", str(out), "--episodes", "1"], capture_output=True,
@@ -72,15 +80,16 @@ def test_concurrent_record_second_refused(tmp_path, capsys):
         assert second.returncode == 2, second.stderr
         lines = second.stderr.strip().splitlines()
         assert len(lines) == 1 and f"pid {first.pid}" in lines[0], second.stderr
-        _, err = first.communicate(timeout=120)
-        assert first.returncode == 0, err
+        assert _wait_for(lambda: _n_episodes(out) >= 1, proc=first)
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
     finally:
         if first.poll() is None:
             first.kill()
-    assert not (out / LOCK).exists()                       # released on a normal end
+    assert not (out / LOCK).exists()                       # released by the first writer's end
     code, _, err = run_cli(["info", str(out), "--verify"], capsys)
     assert code == 0, err
-    assert EpisodeStore.open(out).n_episodes == 4
+    assert 1 <= EpisodeStore.open(out).n_episodes < 500
 
 
 def test_stale_lock_taken_over_with_a_note(tmp_path, capsys):
@@ -120,8 +129,7 @@ def test_live_lock_refused_in_process_and_released_on_errors(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_releases_the_lock(tmp_path):
     out = tmp_path / "c.zarr"
-    proc = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "20"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = _popen(RECORD + ["--out", str(out), "--episodes", "20"])
     try:
         assert _wait_for(lambda: _n_episodes(out) >= 1, proc=proc)
         proc.send_signal(signal.SIGINT)
