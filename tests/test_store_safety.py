@@ -129,7 +129,7 @@ def test_live_lock_refused_in_process_and_released_on_errors(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_releases_the_lock(tmp_path):
     out = tmp_path / "c.zarr"
-    proc = _popen(RECORD + ["--out", str(out), "--episodes", "20"])
+    proc = _popen(RECORD + ["--out", str(out), "--episodes", "500"])
     try:
         assert _wait_for(lambda: _n_episodes(out) >= 1, proc=proc)
         proc.send_signal(signal.SIGINT)
@@ -147,7 +147,7 @@ def test_record_after_kill9_repeats_no_seed(tmp_path, capsys):
     from dpkit.record.recorder import RecordConfig, record
     out = tmp_path / "r.zarr"
     record(RecordConfig(out=str(out), episodes=3, workers=1, progress=False))
-    proc = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "20"],
+    proc = subprocess.Popen(RECORD + ["--out", str(out), "--episodes", "500"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         assert _wait_for(lambda: _n_episodes(out) >= 5, proc=proc)
