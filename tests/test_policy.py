@@ -161,7 +161,7 @@ def _losses(path: Path) -> dict[int, float]:
 
 @pytest.mark.slow
 def test_resume_after_kill_repeats_the_uninterrupted_losses(stores, tmp_path):
-    args = ["--data", str(stores[0]), "--train.steps", "40", "--train.ckpt_every", "10",
+    args = ["--data", str(stores[0]), "--train.steps", "100", "--train.ckpt_every", "10",
             "--train.val_every", "1000", "--train.threads", "1", *SMALL]
     full = tmp_path / "full"
     subprocess.run([sys.executable, "-m", "dpkit", "train", "--out", str(full), *args], check=True,
@@ -175,14 +175,16 @@ def test_resume_after_kill_repeats_the_uninterrupted_losses(stores, tmp_path):
         f = run / "losses.jsonl"
         if f.exists() and len(f.read_text().splitlines()) >= 25:
             break
+    assert proc.poll() is None, "the run ended before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert json.loads((run / "train_state" / "state.json").read_text())["step"] in (10, 20)
+    killed_at = json.loads((run / "train_state" / "state.json").read_text())["step"]
+    assert 10 <= killed_at < 100 and killed_at % 10 == 0, killed_at     # however fast the machine
     subprocess.run([sys.executable, "-m", "dpkit", "train", "--resume", str(run)], check=True,
                    capture_output=True)
     a, b = _losses(full / "losses.jsonl"), _losses(run / "losses.jsonl")
-    assert sorted(b) == list(range(1, 41))
-    assert all(a[s] == b[s] for s in range(1, 41)), [(s, a[s], b[s]) for s in range(1, 41) if a[s] != b[s]][:3]
+    assert sorted(b) == list(range(1, 101))
+    assert all(a[s] == b[s] for s in range(1, 101)), [(s, a[s], b[s]) for s in range(1, 101) if a[s] != b[s]][:3]
 
 
 @pytest.mark.slow
