@@ -23,6 +23,7 @@ steps:
   - distill: {name: pd, teacher: teacher, method: progressive, start_steps: 2, steps_per_stage: 1}
   - adapt: {name: ad, policy: teacher, adaptive: {base_steps: 1, max_steps: 2}}
   - eval: {name: ev, checkpoints: ["teacher@2", pd, ad], episodes: "${episodes}", group: 2, workers: 1}
+  - score: {name: sc, data: [demos, kept], no_figure: true}
   - report: {name: report, results: [ev]}
 """
 
@@ -49,7 +50,8 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
     assert EpisodeStore.open(out / "kept.zarr").n_episodes == 2             # the filter step dropped one
     assert (out / "report" / "report.html").is_file()
     log = json.loads((out / "experiment_log.json").read_text())
-    assert [s["kind"] for s in log["steps"]] == ["record", "filter", "train", "distill", "adapt", "eval", "report"]
+    assert [s["kind"] for s in log["steps"]] == ["record", "filter", "train", "distill", "adapt", "eval", "score",
+                                                 "report"]
     # results.json: what the evaluation measured, episode by episode, with the step times
     res = json.loads((out / "results.json").read_text())
     assert res["format"] == "dpkit-experiment-results" and res["experiment"] == "mini" and res["size"] == "tiny"
@@ -61,6 +63,13 @@ def test_recipe_runs_end_to_end_and_resumes(tmp_path, capsys):
                                                                      want["ci95"])
         assert len(got["episode_success"]) == 2 and got["episode_success"].count("1") == got["successes"]
     assert res["versions"]["dpkit"] and "git_commit" in res
+    # ... and each score step's dataset scores per store
+    scores = json.loads((out / "sc" / "scores.json").read_text())["stores"]
+    assert sorted(res["scores"]["sc"]) == ["demos", "kept"]
+    for name in ("demos", "kept"):
+        assert res["scores"]["sc"][name] == {"episodes": len(scores[name]["episodes"]),
+                                             **scores[name]["dataset"]}
+    assert res["scores"]["sc"]["kept"]["episodes"] == 2
     # A second run finds every output and skips the work.
     log2 = Runner(ExperimentConfig(recipe=str(recipe), size="tiny", out=str(out), progress=False)).run()
     assert [s["skipped"] for s in log2["steps"][:5]] == [True] * 5

@@ -55,6 +55,30 @@ def test_experts_succeed_and_store_keys(env):
         assert len(arrays["action"]) == facts["steps"]
 
 
+def test_jitter_shakes_the_targets_reproducibly_and_the_smoothness_score_sees_it(env, tmp_path):
+    from dpkit.data.quality import QualityConfig, score_store
+    seed = episode_seed(0, 0)
+    calm, _ = run_expert_episode(env, "smooth", seed=seed)
+    shaken, facts = run_expert_episode(env, "smooth", seed=seed, jitter=0.004)
+    again, _ = run_expert_episode(env, "smooth", seed=seed, jitter=0.004)
+    assert np.array_equal(shaken["ee_target"], again["ee_target"])            # seeded
+    first = np.abs(shaken["ee_target"][0] - calm["ee_target"][0])     # the same state: only the shake differs
+    assert (first > 0).all() and (first < 5 * 0.004).all(), first
+    scores = {}
+    for jitter in (0.0, 0.006):
+        path = tmp_path / f"j{jitter}.zarr"
+        record(RecordConfig(out=str(path), episodes=3, workers=1, jitter=jitter, progress=False))
+        store = EpisodeStore.open(path)
+        assert store.attrs["recordings"][-1]["jitter"] == jitter
+        scores[jitter] = score_store(str(path), QualityConfig()).dataset["smoothness"]
+    assert scores[0.006] < scores[0.0] - 5, scores
+
+
+def test_jitter_out_of_range_is_one_line(tmp_path, capsys):
+    code, _, err = run_cli(["record", "--out", str(tmp_path / "x.zarr"), "--jitter", "0.5"], capsys)
+    assert code == 2 and "--jitter 0.5" in err and len(err.strip().splitlines()) == 1
+
+
 def test_both_push_strategies_are_chosen():
     cfg = PushCubeConfig()
     for cls in (SmoothExpert, GridExpert):

@@ -266,8 +266,8 @@ def test_recording_jobs_are_made_lazily(monkeypatch):
     cfg = recorder.RecordConfig(out="unused.zarr", seed=5)
     results = recorder._attempts(None, cfg, 7, 10**15)       # a list of 10^15 jobs would never fit
     got = [next(results) for _ in range(5)]
-    assert [i for _, _, i in got] == [7, 8, 9, 10, 11]
-    assert [s for _, s, _ in got] == [recorder.episode_seed(5, i) for i in range(7, 12)]
+    assert [job[2] for job in got] == [7, 8, 9, 10, 11]
+    assert [job[1] for job in got] == [recorder.episode_seed(5, i) for i in range(7, 12)]
 
 
 # ------------------------------------------------------------ 6. fault injection is an option

@@ -152,7 +152,9 @@ class Runner:
                 break
         evals = {n: out for n, out in self.outputs.items() if self.kinds[n] == "eval"}
         stem = "-".join([self.name, self.cfg.size] + [f"{k}{v}" for k, v in self.overrides.items()])
-        path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish, stem)
+        scores = {n: out for n, out in self.outputs.items() if self.kinds[n] == "score"}
+        path = write_results(self.out, self.name, self.cfg.size, self.vars, log, evals, self.cfg.publish, stem,
+                             scores)
         print(f"results: {path}" + (f" (published to {self.cfg.publish})" if self.cfg.publish else ""))
         return log
 

@@ -3,7 +3,8 @@
 ``dpkit experiment`` writes it at the end of each run: for each evaluation step, each policy's
 success count, rate and Wilson interval, its latency, training and distillation time,
 failure modes and the success of every episode in order (``episode_success``, a string
-of 0/1, so that two policies of one file can be compared pair by pair); the groups of
+of 0/1, so that two policies of one file can be compared pair by pair); each score step's
+dataset scores per store (``scores``); the groups of
 training seeds with mean ± sd and the pooled interval; each step's wall time; the
 versions and the git commit. ``--publish DIR`` copies it to
 ``DIR/<experiment>-<size>.json`` (``benchmarks/results`` in this repository), where
@@ -46,8 +47,16 @@ def eval_results(folder: Path) -> dict:
             "seed_groups": list(summ.get("seed_groups") or [])}
 
 
+def score_results(folder: Path) -> dict:
+    """The dataset scores of one ``dpkit score`` folder: ``{store: {"episodes": n, <score>: value}}``."""
+    doc = json.loads((Path(folder) / "scores.json").read_text())
+    stores = doc["stores"] if "stores" in doc else {Path(str(doc.get("store", "data"))).stem: doc}
+    return {name: {"episodes": len(one.get("episodes") or []), **one["dataset"]} for name, one in stores.items()}
+
+
 def write_results(out: Path, experiment: str, size: str, variables: dict, log: dict,
-                  evals: dict[str, Path], publish: str = "", stem: str = "") -> Path:
+                  evals: dict[str, Path], publish: str = "", stem: str = "",
+                  scores: dict[str, Path] | None = None) -> Path:
     """``out/results.json`` of an experiment (atomically); with ``publish`` also its copy
     ``publish/<stem>.json`` (default stem ``<experiment>-<size>``). Returns the written file."""
     from dpkit.policy.checkpoint import git_commit
@@ -55,6 +64,8 @@ def write_results(out: Path, experiment: str, size: str, variables: dict, log: d
            "steps": [{k: s[k] for k in ("kind", "name", "seconds", "skipped")} for s in log.get("steps", [])],
            "evaluations": {name: eval_results(path) for name, path in evals.items()
                            if (path / "summary.json").is_file()},
+           "scores": {name: score_results(path) for name, path in (scores or {}).items()
+                      if (path / "scores.json").is_file()},
            "versions": versions(), "git_commit": git_commit()}
     path = Path(out) / "results.json"
     write_json(path, doc)

@@ -46,6 +46,7 @@ class RecordConfig:
     seed: int = 0
     workers: int = 0            # 0: one per CPU core
     keep_failed: bool = False
+    jitter: float = 0.0         # std (m) of Gaussian noise on each commanded EE target: a shaky, teleop-like hand
     variant: str = "push"       # push | time-critical (sets the env defaults below)
     vary: tuple[str, ...] = ()  # per-episode variations (augmentation), e.g. colour-shift,cube_size=random
     env: PushCubeConfig = field(default_factory=PushCubeConfig)
@@ -63,6 +64,10 @@ class RecordConfig:
         if self.episodes > MAX_EPISODES:
             raise DpkitError(f"--episodes {self.episodes} is more than one recording takes "
                              f"({MAX_EPISODES:,}); record in several runs (they append)")
+        if not 0.0 <= self.jitter <= 0.05:
+            raise DpkitError(f"--jitter {self.jitter}: expected a std in metres between 0 and 0.05")
+        if self.jitter and self.expert not in SCRIPTED:
+            raise DpkitError("--jitter shakes a scripted expert's hand; a teleop recording has a real one")
         check_seed(self.seed, "--seed")
         check_workers(self.workers, "--workers")
         self.env.obs = tuple(self.obs)
@@ -90,15 +95,22 @@ def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
     raise DpkitError(f"'{name}' is not a scripted expert")
 
 
-def run_expert_episode(env, expert_name: str, seed: int) -> tuple[dict[str, np.ndarray], dict]:
-    """One episode of a scripted expert; returns the step arrays and episode facts."""
+def run_expert_episode(env, expert_name: str, seed: int, jitter: float = 0.0) -> tuple[dict[str, np.ndarray], dict]:
+    """One episode of a scripted expert; returns the step arrays and episode facts.
+    ``jitter`` > 0 adds Gaussian noise of that std (m) to each commanded EE target, drawn
+    from its own generator of the episode seed (the expert's own draws stay as they were);
+    the store records the shaken target, which is what the robot was told to do."""
     rng = np.random.default_rng(seed)
+    shake = np.random.default_rng([seed, 1]) if jitter > 0 else None
     obs, info = env.reset(seed=seed)
     expert = make_expert(expert_name, env.cfg, rng)
     expert.reset(obs)
     steps: dict[str, list] = {}
     for _ in range(env.cfg.max_steps):
-        obs, _, terminated, truncated, info = record_step(env, obs, expert.act(obs), steps)
+        target = expert.act(obs)
+        if shake is not None:
+            target = np.asarray(target, np.float64) + shake.normal(0.0, jitter, size=np.shape(target))
+        obs, _, terminated, truncated, info = record_step(env, obs, target, steps)
         if terminated or truncated:
             break
     arrays = {k: np.stack(v) for k, v in steps.items()}
@@ -124,11 +136,11 @@ def _worker_init(env_cfg: dict) -> None:
         _WORKER_ERROR = f"{type(exc).__name__}: {exc}"
 
 
-def _worker_run(job: tuple[str, int, int]):
+def _worker_run(job: tuple[str, int, int, float]):
     if _WORKER_ERROR is not None:
         raise RuntimeError(f"recording worker failed to start: {_WORKER_ERROR}")
-    expert, seed, index = job
-    arrays, facts = run_expert_episode(_WORKER_ENV, expert, seed)
+    expert, seed, index, jitter = job
+    arrays, facts = run_expert_episode(_WORKER_ENV, expert, seed, jitter)
     return index, seed, arrays, facts
 
 
@@ -143,7 +155,7 @@ def _attempts(pool, cfg: RecordConfig, first: int, n: int):
     """The results of attempts ``first .. first + n - 1``, in order; the jobs are made
     ``JOBS_AT_ONCE`` at a time (``Pool.imap`` takes in its whole input at once)."""
     for lo in range(first, first + n, JOBS_AT_ONCE):
-        jobs = [(cfg.expert, episode_seed(cfg.seed, i), i) for i in range(lo, min(lo + JOBS_AT_ONCE, first + n))]
+        jobs = [(cfg.expert, episode_seed(cfg.seed, i), i, cfg.jitter) for i in range(lo, min(lo + JOBS_AT_ONCE, first + n))]
         yield from (pool.imap(_worker_run, jobs, chunksize=1) if pool else map(_worker_run, jobs))
 
 
@@ -203,7 +215,7 @@ def _record_into(store, cfg: RecordConfig, tqdm) -> dict:
         lo, hi = wilson_interval(succeeded, attempts)
         session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
                    "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary),
-                   "versions": versions()}
+                   "jitter": cfg.jitter, "versions": versions()}
         log_session(store, cfg, start, attempts, session)
     if kept < cfg.episodes:
         raise DpkitError(f"expert '{cfg.expert}' succeeded only {succeeded} times in {attempts} attempts; "
