@@ -404,6 +404,52 @@ def table_5_5(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+_QS_LABELS = {"smooth": "`smooth` expert", "grid": "`grid` expert", "smooth-few": "`smooth`, first 30",
+              "grid-few": "`grid`, first 30", "smooth-best": "`smooth`, 30 % least smooth dropped",
+              "grid-best": "`grid`, 30 % least smooth dropped", "smooth-hole": "`smooth`, starts at y ≥ 0.10 dropped",
+              "smooth-shaky2": "`smooth`, jitter 2 mm", "smooth-shaky5": "`smooth`, jitter 5 mm",
+              "grid-shaky3": "`grid`, jitter 3 mm"}
+
+
+def _quality_study(root: Path) -> dict:
+    """quality_vs_success.json, checked against the results files it was computed from."""
+    from dpkit.data.quality.study import load, study
+    d = _load(root, "quality_vs_success.json")
+    again = study(load([root / p for p in d["inputs"]]), draws=d["method"]["draws"], seed=d["method"]["seed"])
+    if json.loads(json.dumps(again)) != {k: d[k] for k in again}:
+        raise SystemExit("error: benchmarks/results/quality_vs_success.json differs from its inputs "
+                         f"(re-run: {d['command']})")
+    return d
+
+
+def quality_stores(root: Path) -> str:
+    """docs/data-quality.md: each store's scores and the success of the policy trained on it."""
+    d = _quality_study(root)
+    n_seeds = len(d["training_seeds"])
+    lines = ["| store | demos | smoothness | coverage | diversity | error handling | success, mean ± sd (per seed) "
+             f"| pooled ({n_seeds} × {d['stores'][0]['pooled']['episodes'] // n_seeds} ep.) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(d["stores"], key=lambda r: -r["success_mean"]):
+        lines.append(f"| {_QS_LABELS.get(r['store'], r['store'])} | {r['demos']} | {r['smoothness']:.1f} | "
+                     f"{r['coverage']:.1f} | {r['diversity']:.1f} | {r['error_handling']:.1f} | "
+                     f"{_over_seeds(r['success_by_seed'])} | {_ci(r['pooled'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def quality_correlations(root: Path) -> str:
+    """docs/data-quality.md: Spearman's rho of each score with success, interval and p."""
+    d = _quality_study(root)
+    lines = ["| predictor | ρ (Spearman) | 95 % interval (bootstrap) | permutation p |", "|---|---|---|---|"]
+    for key, c in d["correlations"].items():
+        label = "number of demonstrations" if key == "episodes" else key.replace("_", " ")
+        if c["rho"] is None:
+            lines.append(f"| {label} | undefined (one value) | – | – |")
+            continue
+        lines.append(f"| {label} | {c['rho']:+.2f} | [{c['ci95'][0]:+.2f}, {c['ci95'][1]:+.2f}] | "
+                     f"{_p(c['p_permutation'])} |")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -415,7 +461,9 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "distill-rgb": distill_rgb,
              "colour-shift-3seed": colour_shift,
              "state-goal-failures": failures("state_goal_failures.json"),
-             "table-5.5": table_5_5}
+             "table-5.5": table_5_5,
+             "quality-stores": quality_stores,
+             "quality-correlations": quality_correlations}
 
 
 def docs(root: Path) -> list[Path]:

@@ -81,3 +81,25 @@ def test_table_5_5_kept_is_each_student_over_its_own_seed_s_teacher():
     rows = render._t55_kept(evs)
     assert rows[-2] == "| s-1-step | 76.0 (95 %) | 50.0 (100 %) | 98 % | 10 %, 20 % |"
     assert render._t55_kept({0: {"tc-free": {}}}) == []
+
+
+def test_quality_tables_come_from_a_study_that_matches_its_inputs(tmp_path):
+    import json
+    from test_quality_study import _results, _scores
+    from dpkit.data.quality.study import load, study
+    res = tmp_path / "benchmarks" / "results"
+    res.mkdir(parents=True)
+    rates = {f"s{i}": 0.1 + 0.1 * i for i in range(8)}
+    files = [_results(res / f"q{s}.json", s, rates, _scores()) for s in (0, 1)]
+    d = study(load(files), draws=500)
+    d["inputs"] = [str(f.relative_to(tmp_path)) for f in files]
+    d["command"] = "python benchmarks/quality_vs_success.py ..."
+    (res / "quality_vs_success.json").write_text(json.dumps(d))
+    table = render.quality_stores(tmp_path)
+    assert table.splitlines()[2].startswith("| s7 | 93 | 70.0 | 65.0 | 50.0 |")            # best first
+    assert "80.0 ± 0.0 (80.0, 80.0)" in table and "2 × 100 ep." in table
+    corr = render.quality_correlations(tmp_path)
+    assert "| smoothness | +1.00 |" in corr and "| diversity | undefined (one value) |" in corr
+    _results(files[1], 1, {**rates, "s0": 0.9}, _scores())                 # an input changed after the study
+    with pytest.raises(SystemExit, match="differs from its inputs"):
+        render.quality_stores(tmp_path)
