@@ -406,6 +406,10 @@ def test_cli_filter(tmp_path, capsys):
     code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-worst", "1", "--out",
                             str(tmp_path / "f.zarr")], capsys)
     assert code == 2 and "already exists" in err and len(err.strip().splitlines()) == 1
+    # --progress false: no bar (an experiment's filter steps passed it on and printed bars anyway)
+    code, _, err = run_cli(["filter", str(tmp_path / "a.zarr"), "--drop-worst", "1", "--progress", "false",
+                            "--out", str(tmp_path / "g.zarr")], capsys)
+    assert code == 0 and "filter:" not in err and "ep/s" not in err, err
 
 
 @pytest.mark.parametrize("args,msg", [(["--drop-worst", "100%"], "leaving none"),

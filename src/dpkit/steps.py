@@ -46,7 +46,7 @@ STEPS: dict[str, Step] = {
                   inputs=("data",), done="scores.json", progress=False),
     "filter": Step("write a new store without the worst episodes",
                    "dpkit.data.quality:FilterConfig", "dpkit.data.quality:filter_command",
-                   inputs=("data",), store=True, progress=False),
+                   inputs=("data",), store=True),
     "train": Step("train a diffusion policy",
                   "dpkit.policy.train_config:TrainConfig", "dpkit.policy.train:train",
                   build="dpkit.policy.train_config:train_config", inputs=("data",)),

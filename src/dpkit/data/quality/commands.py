@@ -91,6 +91,7 @@ class FilterConfig(QualityConfig):
     drop_worst: str = ""
     by: str = "smoothness"
     drop_start_box: tuple[float, float, float, float] | None = None
+    progress: bool = True
 
     def validate(self) -> None:
         super().validate()
@@ -112,7 +113,8 @@ def filter_command(cfg: FilterConfig) -> dict:
     of the new store, added.
     """
     check_inputs(cfg.out, [cfg.data])            # filter never overwrites (filter_store refuses)
-    summary = filter_store(cfg.data, cfg.out, cfg.by, cfg.drop_worst, cfg, start_box=cfg.drop_start_box)
+    summary = filter_store(cfg.data, cfg.out, cfg.by, cfg.drop_worst, cfg, progress=cfg.progress,
+                           start_box=cfg.drop_start_box)
     save_config(cfg, os.path.join(cfg.out, "filter_config.yaml"))
     summary["scores_after"] = score_store(cfg.out, cfg).dataset
     return summary
