@@ -123,24 +123,33 @@ def scatter(result: dict, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     keys = list(result["correlations"])
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.4 * len(keys), 3.4), sharey=True)
-    for ax, key in zip(axes, keys):
+    cols = 3
+    rows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.6 * rows), sharey=True, squeeze=False)
+    for ax in axes.flat[len(keys):]:
+        ax.set_visible(False)
+    for ax, key in zip(axes.flat, keys):
         for row in result["stores"]:
             x = row["demos"] if key == "episodes" else row[key]
+            lo, hi = row["pooled"]["ci95"]
+            m = 100 * row["success_mean"]
+            ax.errorbar([x], [m], yerr=[[m - 100 * lo], [100 * hi - m]], fmt="o", ms=4, color="C0",
+                        ecolor="C0", elinewidth=0.8, capsize=2, zorder=3)
             ax.scatter([x] * len(row["success_by_seed"]), [100 * r for r in row["success_by_seed"]],
-                       s=12, color="0.6", zorder=2)
-            ax.scatter([x], [100 * row["success_mean"]], marker="_", s=160, color="C0", zorder=3)
-            ax.annotate(row["store"], (x, 100 * row["success_mean"]), fontsize=6.5, xytext=(3, 3),
-                        textcoords="offset points")
+                       s=9, color="0.55", zorder=2)
+            ax.annotate(row["store"], (x, m), fontsize=7, xytext=(4, 2), textcoords="offset points")
         c = result["correlations"][key]
         rho = ("ρ undefined (one value)" if c["rho"] is None else
-               f"ρ = {c['rho']:.2f} [{c['ci95'][0]:.2f}, {c['ci95'][1]:.2f}]")
-        ax.set_title(f"{key}\n{rho}", fontsize=9)
-        ax.set_xlabel("demonstrations" if key == "episodes" else f"{key} score")
+               f"ρ = {c['rho']:+.2f} [{c['ci95'][0]:+.2f}, {c['ci95'][1]:+.2f}], p = {c['p_permutation']:.2g}")
+        ax.set_title(f"{key.replace('_', ' ')}: {rho}", fontsize=9)
+        ax.set_xlabel("demonstrations" if key == "episodes" else f"{key.replace('_', ' ')} score")
         ax.grid(alpha=0.3)
-    axes[0].set_ylabel("success at K = 10 (%)")
-    fig.suptitle(f"data-quality scores vs success ({len(result['stores'])} stores, "
-                 f"{len(result['training_seeds'])} training seeds each)", fontsize=10)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success at K = 10 (%)")
+    n = len(result["training_seeds"])
+    fig.suptitle(f"data-quality scores vs success: {len(result['stores'])} stores, one policy per store and "
+                 f"training seed ({n} seed{'s' if n != 1 else ''}; grey: each seed, blue: mean with the pooled "
+                 "95 % interval)", fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
