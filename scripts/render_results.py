@@ -426,8 +426,8 @@ def quality_stores(root: Path) -> str:
     """docs/data-quality.md: each store's scores and the success of the policy trained on it."""
     d = _quality_study(root)
     n_seeds = len(d["training_seeds"])
-    lines = ["| store | demos | smoothness | coverage | diversity | error handling | success, mean ± sd (per seed) "
-             f"| pooled ({n_seeds} × {d['stores'][0]['pooled']['episodes'] // n_seeds} ep.) |",
+    lines = ["| store | demos | smoothness | coverage | diversity | error handling | success %, mean ± sd (per seed) "
+             f"| pooled % ({n_seeds} × {d['stores'][0]['pooled']['episodes'] // n_seeds} ep.) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in sorted(d["stores"], key=lambda r: -r["success_mean"]):
         lines.append(f"| {_QS_LABELS.get(r['store'], r['store'])} | {r['demos']} | {r['smoothness']:.1f} | "
