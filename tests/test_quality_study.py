@@ -71,3 +71,32 @@ def test_load_refuses_files_that_do_not_fit_together(tmp_path):
     (tmp_path / "f.json").write_text(json.dumps({"evaluations": {}}))
     with pytest.raises(DpkitError, match="quality-study results file is needed"):
         load([tmp_path / "f.json"])
+
+
+def test_the_benchmark_writes_the_study_and_the_start_split(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("qvs", root / "benchmarks" / "quality_vs_success.py")
+    qvs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(qvs)
+    scores = _scores(3)
+    rates = {"s0": 0.5, "s1": 0.6, "s2": 0.7}
+    files, runs = [], []
+    for seed in (0, 1):
+        files.append(str(_results(tmp_path / f"r{seed}.json", seed, rates, scores, n=4)))
+        run = tmp_path / f"run{seed}"
+        for name in rates:
+            (run / "k10" / name).mkdir(parents=True)
+            lines = [json.dumps({"success": i % 2 == 0, "start": [0.3, y]}) for i, y in enumerate((0.2, 0.0, 0.3, -0.1))]
+            (run / "k10" / name / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+        runs.append(str(run))
+    out = tmp_path / "q.json"
+    args = [*files, "--out", str(out), "--figure", "", "--draws", "200"]
+    assert qvs.main(args + ["--split-y", "0.1"]) == 2                           # no run folders
+    assert "one --runs folder per results file" in capsys.readouterr().err
+    assert qvs.main(args + ["--runs", *runs, "--split-y", "0.1"]) == 0
+    d = json.loads(out.read_text())
+    assert d["start_split"]["stores"]["s1"] == {"from_y": [4, 4], "below_y": [0, 4]}    # 2 seeds x 2 episodes each
+    assert d["inputs"] == files and d["command"].startswith("python benchmarks/quality_vs_success.py")
+    assert qvs.main([files[0], files[0], "--out", str(out), "--figure", ""]) == 2    # one seed twice
