@@ -404,6 +404,36 @@ def table_5_5(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def table_5_2(root: Path) -> str:
+    """docs/results.md's Table 5.2 on the current defaults: each training seed's file
+    (table-5.2-small.json, -seedN.json), smooth vs grid with the scores beside."""
+    files = sorted((root / "benchmarks" / "results").glob("table-5.2-small*.json"))
+    if not files:
+        raise SystemExit("error: benchmarks/results/table-5.2-small.json is missing (a rendered table quotes it)")
+    docs = sorted((json.loads(f.read_text()) for f in files), key=lambda d: d["vars"]["seed"])
+    scores = docs[0]["scores"]["scores"]
+    seeds = [d["vars"]["seed"] for d in docs]
+    pols = {n: [next(p for p in d["evaluations"]["k10"]["policies"] if p["name"] == n) for d in docs]
+            for n in ("smooth", "grid")}
+    n_ep = pols["smooth"][0]["episodes"]
+    lines = ["| | good (`smooth`) | bad (`grid`) | seed: good / bad |", "|---|---|---|---|"]
+    lines.append(f"| success at K = 10, mean ± sd of {len(seeds)} training seed{'s' if len(seeds) > 1 else ''} "
+                 f"({', '.join(map(str, seeds))}) | " + " | ".join(_over_seeds([p["success_rate"] for p in pols[n]])
+                                                          for n in ("smooth", "grid")) + " | 74.5 / 71.0 |")
+    pooled = {}
+    for n in ("smooth", "grid"):
+        succ, tot = sum(p["successes"] for p in pols[n]), sum(p["episodes"] for p in pols[n])
+        pooled[n] = {"successes": succ, "episodes": tot, "ci95": wilson_interval(succ, tot)}
+    lines.append(f"| pooled ({len(seeds)} × {n_ep} ep.) | {_ci(pooled['smooth'])} | {_ci(pooled['grid'])} | – |")
+    lines.append("| paired p (McNemar, per seed) | " + ", ".join(_p(_paired(a, b)) for a, b in
+                                                          zip(pols["smooth"], pols["grid"])) + " | | – |")
+    seed_scores = {"smoothness": "63.2 / 53.8", "error_handling": "78.4 / 72.8"}
+    for key in ("smoothness", "coverage", "diversity", "error_handling"):
+        lines.append(f"| {key.replace('_', ' ')} | {scores['smooth'][key]:.1f} | {scores['grid'][key]:.1f} | "
+                     f"{seed_scores.get(key, '–')} |")
+    return "\n".join(lines) + "\n"
+
+
 _QS_LABELS = {"smooth": "`smooth` expert", "grid": "`grid` expert", "smooth-few": "`smooth`, first 30",
               "grid-few": "`grid`, first 30", "smooth-best": "`smooth`, 30 % least smooth dropped",
               "grid-best": "`grid`, 30 % least smooth dropped", "smooth-hole": "`smooth`, starts at y ≥ 0.10 dropped",
@@ -463,6 +493,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "state-goal-failures": failures("state_goal_failures.json"),
              "table-5.5": table_5_5,
              "quality-stores": quality_stores,
+             "table-5.2": table_5_2,
              "quality-correlations": quality_correlations}
 
 

@@ -103,3 +103,20 @@ def test_quality_tables_come_from_a_study_that_matches_its_inputs(tmp_path):
     _results(files[1], 1, {**rates, "s0": 0.9}, _scores())                 # an input changed after the study
     with pytest.raises(SystemExit, match="differs from its inputs"):
         render.quality_stores(tmp_path)
+
+
+def test_table_5_2_pools_the_training_seeds_and_pairs_each_seed(tmp_path):
+    import json
+    res = tmp_path / "benchmarks" / "results"
+    res.mkdir(parents=True)
+    scores = {n: {"episodes": 199, "smoothness": sm, "coverage": 100.0, "diversity": 66.0, "error_handling": 25.0}
+              for n, sm in (("smooth", 70.3), ("grid", 32.9))}
+    for seed, (a, b) in enumerate(((6, 8), (7, 9))):
+        pols = [{"name": n, "successes": k, "episodes": 10, "success_rate": k / 10,
+                 "episode_success": "1" * k + "0" * (10 - k)} for n, k in (("smooth", a), ("grid", b))]
+        doc = {"vars": {"seed": seed}, "scores": {"scores": scores}, "evaluations": {"k10": {"policies": pols}}}
+        (res / ("table-5.2-small.json" if seed == 0 else f"table-5.2-small-seed{seed}.json")).write_text(json.dumps(doc))
+    table = render.table_5_2(tmp_path)
+    assert "| success at K = 10, mean ± sd of 2 training seeds (0, 1) | 65.0 ± 7.1 (60.0, 70.0) | 85.0 ± 7.1 (80.0, 90.0) |" in table
+    assert "| pooled (2 × 10 ep.) | 65.0 [" in table and "| smoothness | 70.3 | 32.9 | 63.2 / 53.8 |" in table
+    assert "| paired p (McNemar, per seed) | 0.5, 0.5 |" in table
