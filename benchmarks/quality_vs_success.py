@@ -23,6 +23,7 @@ from pathlib import Path
 
 from dpkit.config import DpkitError
 from dpkit.data.quality.study import load, scatter, study
+from dpkit.eval.episodes import read_episodes
 
 
 def start_split(runs: list[str], y: float, stores: list[str]) -> dict:
@@ -31,12 +32,13 @@ def start_split(runs: list[str], y: float, stores: list[str]) -> dict:
     for name in stores:
         cell = {"from_y": [0, 0], "below_y": [0, 0]}
         for run in runs:
-            with open(Path(run) / "k10" / name / "episodes.jsonl") as f:
-                for line in f:
-                    r = json.loads(line)
-                    c = cell["from_y" if r["start"][1] >= y else "below_y"]
-                    c[0] += bool(r["success"])
-                    c[1] += 1
+            path = Path(run) / "k10" / name / "episodes.jsonl"
+            if not path.is_file():
+                raise FileNotFoundError(path)
+            for r in read_episodes(path):
+                c = cell["from_y" if r["start"][1] >= y else "below_y"]
+                c[0] += bool(r["success"])
+                c[1] += 1
         out[name] = cell
     return {"y": y, "runs": list(runs), "stores": out}
 

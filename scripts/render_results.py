@@ -118,6 +118,12 @@ def state_goal(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _pool(pols: list[dict]) -> dict:
+    """Successes and episodes of several evaluations summed, with the pooled Wilson interval."""
+    succ, n = sum(p["successes"] for p in pols), sum(p["episodes"] for p in pols)
+    return {"successes": succ, "episodes": n, "ci95": wilson_interval(succ, n)}
+
+
 def cube_size(root: Path) -> str:
     """docs/results.md's cube-size table: each policy's 3 seeds pooled per condition."""
     d = _load(root, "gen_cube_size_state.json")["conditions"]
@@ -128,10 +134,9 @@ def cube_size(root: Path) -> str:
     for key, label in rows:
         cells = []
         for cond, _ in cols:
-            pols = [v for k, v in d[cond]["policies"].items() if re.fullmatch(rf"{key}-seed-\d+-k10", k)]
-            succ, n = sum(p["successes"] for p in pols), sum(p["episodes"] for p in pols)
-            lo, hi = wilson_interval(succ, n)
-            cells.append(f"{_pct(succ / n)} % [{_pct(lo)}, {_pct(hi)}]")
+            pooled = _pool([v for k, v in d[cond]["policies"].items() if re.fullmatch(rf"{key}-seed-\d+-k10", k)])
+            lo, hi = pooled["ci95"]
+            cells.append(f"{_pct(pooled['successes'] / pooled['episodes'])} % [{_pct(lo)}, {_pct(hi)}]")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -420,10 +425,7 @@ def table_5_2(root: Path) -> str:
     lines.append(f"| success at K = 10, mean ± sd of {len(seeds)} training seed{'s' if len(seeds) > 1 else ''} "
                  f"({', '.join(map(str, seeds))}) | " + " | ".join(_over_seeds([p["success_rate"] for p in pols[n]])
                                                           for n in ("smooth", "grid")) + " | 74.5 / 71.0 |")
-    pooled = {}
-    for n in ("smooth", "grid"):
-        succ, tot = sum(p["successes"] for p in pols[n]), sum(p["episodes"] for p in pols[n])
-        pooled[n] = {"successes": succ, "episodes": tot, "ci95": wilson_interval(succ, tot)}
+    pooled = {n: _pool(pols[n]) for n in ("smooth", "grid")}
     lines.append(f"| pooled ({len(seeds)} × {n_ep} ep.) | {_ci(pooled['smooth'])} | {_ci(pooled['grid'])} | – |")
     lines.append("| paired p (McNemar, per seed) | " + ", ".join(_p(_paired(a, b)) for a, b in
                                                           zip(pols["smooth"], pols["grid"])) + " | | – |")

@@ -116,8 +116,8 @@ def study(data: dict, draws: int = 10_000, seed: int = 0) -> dict:
 
 
 def scatter(result: dict, path: str | Path) -> Path:
-    """One panel per predictor: each store's score against its success (a dot per training
-    seed, a bar for the mean), labelled, rho in the title."""
+    """One panel per predictor: each store's score against its success (a grey dot per
+    training seed, the mean with its pooled Wilson interval), labelled, rho in the title."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
