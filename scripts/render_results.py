@@ -436,6 +436,74 @@ def table_5_2(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+# Table 5.4 on the current defaults (experiments/table-5.4-defaults.yaml): each row's policy name
+# in the results file, its label, K, and the seed's figure (Table 5.4, 1000 episodes; the 1-step
+# rows from its Table 5.5, there on the time-critical task).
+_T54_ROWS = [("teacher-K10", "teacher", 10, "74.5"),
+             ("original-K2", "original (undistilled)", 2, "10.1"),
+             ("dest1-K2", "Dest1 (temperature, not scaled)", 2, "13.6"),
+             ("dest2-c1-K2", "Dest2 config 1", 2, "35.8"),
+             ("dest2-c2-K2", "Dest2 config 2", 2, "50.2"),
+             ("dest3-K2", "Dest3 (the seed's progressive; its 3-step stage)", 2, "70.2"),
+             ("temperature-K2", "temperature, scaled, s from 0 (dpkit)", 2, "–"),
+             ("temperature-seed-K2", "temperature, scaled, s from 1 (the seed's Alg. 2)", 2, "–"),
+             ("consistency-K2", "consistency", 2, "–"),
+             ("student-K2", "*dpkit:* progressive student (default, 0.02 × epochs)", 2, "–"),
+             ("original-K1", "original (undistilled)", 1, "0.6 (Table 5.5)"),
+             ("dest3-K1", "Dest3 (the seed's progressive)", 1, "26.5 (Table 5.5)"),
+             ("consistency-K1", "consistency", 1, "–"),
+             ("student-K1", "*dpkit:* progressive student (default, 0.02 × epochs)", 1, "–")]
+_T54_GOALS = (("student-K2", 0.97), ("student-K1", 0.95))
+
+
+def table_5_4(root: Path) -> str:
+    """docs/results.md's Table 5.4 on the current defaults: every training seed's file
+    (table-5.4-defaults-small.json, -seedN.json); each student over its own seed's teacher at
+    K = 10 on the same episodes, what distilling cost against the teacher's training, and the
+    issue's distillation goals per seed."""
+    files = sorted((root / "benchmarks" / "results").glob("table-5.4-defaults-small*.json"))
+    if not files:
+        raise SystemExit("error: benchmarks/results/table-5.4-defaults-small.json is missing (a rendered table quotes it)")
+    docs = sorted((json.loads(f.read_text()) for f in files), key=lambda d: d["vars"]["seed"])
+    seeds = [d["vars"]["seed"] for d in docs]
+    by_seed = [{p["name"]: p for ev in d["evaluations"].values() for p in ev["policies"]} for d in docs]
+    teachers = [b["teacher-K10"] for b in by_seed]
+    n_ep = teachers[0]["episodes"]
+    lines = ["| policy | K | " + " | ".join(f"seed {s}: success (kept)" for s in seeds) +
+             f" | mean ± sd | kept, mean | pooled ({len(seeds)} × {n_ep} ep.) | cost (each seed) | seed (1000 ep.) |",
+             "|---|---|" + "---|" * (len(seeds) + 5)]
+    for name, label, k, theirs in _T54_ROWS:
+        rows = [b.get(name) for b in by_seed]
+        if all(r is None for r in rows):
+            continue
+        have = [(r, t) for r, t in zip(rows, teachers) if r is not None]
+        kept = [r["success_rate"] / t["success_rate"] for r, t in have]
+        cells = ["—" if r is None else _pct(r["success_rate"]) +
+                 ("" if name == "teacher-K10" else f" ({100 * r['success_rate'] / t['success_rate']:.0f} %)")
+                 for r, t in zip(rows, teachers)]
+        cost = [f"{100 * r['distill_seconds'] / r['train_seconds']:.1f} %" for r, _ in have
+                if r.get("distill_seconds") and r.get("train_seconds")]
+        sd = statistics.stdev([r["success_rate"] for r, _ in have]) if len(have) > 1 else None
+        lines.append(f"| {label} | {k} | " + " | ".join(cells) +
+                     f" | {_mean_sd({'mean': statistics.mean(r['success_rate'] for r, _ in have), 'sd': sd})} | "
+                     f"{'–' if name == 'teacher-K10' else f'{100 * statistics.mean(kept):.0f} %'} | "
+                     f"{_ci(_pool([r for r, _ in have]))} | {', '.join(cost) or '–'} | {theirs} |")
+    goals = []
+    for name, share in _T54_GOALS:
+        kept = [b[name]["success_rate"] / t["success_rate"] for b, t in zip(by_seed, teachers) if name in b]
+        if kept:
+            goals.append(f"{name.replace('-K', ' at K = ')} ≥ {100 * share:.0f} % of its teacher on every seed: "
+                         f"**{'met' if min(kept) >= share else 'missed'}** "
+                         f"({', '.join(f'{100 * x:.1f} %' for x in kept)})")
+    costs = [b[n]["distill_seconds"] / b[n]["train_seconds"] for b in by_seed for n in ("student-K1",)
+             if b.get(n, {}).get("distill_seconds") and b[n].get("train_seconds")]
+    if costs:
+        goals.append(f"the student's distillation ≤ 10 % of its teacher's training time: "
+                     f"**{'met' if max(costs) <= 0.10 else 'missed'}** ({', '.join(f'{100 * c:.1f} %' for c in costs)})")
+    return "\n".join(lines) + "\n\n" + f"Goals ({len(seeds)} training seed{'s' if len(seeds) > 1 else ''}): " + \
+        "; ".join(goals) + ".\n"
+
+
 _QS_LABELS = {"smooth": "`smooth` expert", "grid": "`grid` expert", "smooth-few": "`smooth`, first 30",
               "grid-few": "`grid`, first 30", "smooth-best": "`smooth`, 30 % least smooth dropped",
               "grid-best": "`grid`, 30 % least smooth dropped", "smooth-hole": "`smooth`, starts at y ≥ 0.10 dropped",
@@ -496,6 +564,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "table-5.5": table_5_5,
              "quality-stores": quality_stores,
              "table-5.2": table_5_2,
+             "table-5.4": table_5_4,
              "quality-correlations": quality_correlations}
 
 

@@ -120,3 +120,31 @@ def test_table_5_2_pools_the_training_seeds_and_pairs_each_seed(tmp_path):
     assert "| success at K = 10, mean ± sd of 2 training seeds (0, 1) | 65.0 ± 7.1 (60.0, 70.0) | 85.0 ± 7.1 (80.0, 90.0) |" in table
     assert "| pooled (2 × 10 ep.) | 65.0 [" in table and "| smoothness | 70.3 | 32.9 | 63.2 / 53.8 |" in table
     assert "| paired p (McNemar, per seed) | 0.5, 0.5 |" in table
+
+
+def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(tmp_path):
+    import json
+    res = tmp_path / "benchmarks" / "results"
+    res.mkdir(parents=True)
+
+    def pol(name, k, distill=None):
+        return {"name": name, "successes": k, "episodes": 10, "success_rate": k / 10,
+                "ci95": [0.0, 1.0], "episode_success": "1" * k + "0" * (10 - k), "train_seconds": 1000.0,
+                **({"distill_seconds": distill} if distill else {})}
+    for seed, (teacher, k2, k1) in enumerate(((10, 10, 9), (8, 8, 8))):
+        evs = {"k10": {"policies": [pol("teacher-K10", teacher)]},
+               "k-student": {"policies": [pol("student-K2", k2, 50.0), pol("student-K1", k1, 120.0 if seed else 50.0)]}}
+        doc = {"vars": {"seed": seed}, "evaluations": evs}
+        (res / ("table-5.4-defaults-small.json" if seed == 0 else f"table-5.4-defaults-small-seed{seed}.json")
+         ).write_text(json.dumps(doc))
+    table = render.table_5_4(tmp_path)
+    assert "| teacher | 10 | 100.0 | 80.0 | 90.0 ± 14.1 | – | 90.0 [" in table
+    assert "| 1 | 90.0 (90 %) | 80.0 (100 %) | 85.0 ± 7.1 | 95 % |" in table
+    assert "| original (undistilled) |" not in table                      # rows no file has are left out
+    assert "student at K = 2 ≥ 97 % of its teacher on every seed: **met** (100.0 %, 100.0 %)" in table
+    assert "student at K = 1 ≥ 95 % of its teacher on every seed: **missed** (90.0 %, 100.0 %)" in table
+    assert "≤ 10 % of its teacher's training time: **missed** (5.0 %, 12.0 %)" in table
+    (res / "table-5.4-defaults-small.json").unlink()
+    (res / "table-5.4-defaults-small-seed1.json").unlink()
+    with pytest.raises(SystemExit, match="table-5.4-defaults-small.json is missing"):
+        render.table_5_4(tmp_path)
