@@ -8,7 +8,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 # Each top-level part of dpkit on a floor; a part may import only parts on lower floors.
 FLOORS = {
-    "config": 0, "provenance": 0, "seeding": 0, "stats": 0,
+    "config": 0, "provenance": 0, "seeding": 0, "stats": 0, "figures": 0,
     "envs": 1, "outputs": 1,      # outputs imports config (its DpkitError), so not on config's floor
     "data": 2,
     "record": 3, "policy": 3,

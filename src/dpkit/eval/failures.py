@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dpkit.figures import save_figure
+
 MODES = ("untouched", "near miss", "overshot", "left the cube", "stuck at the cube", "still pushing", "crashed")
 COLORS = {"untouched": "tab:gray", "near miss": "tab:olive", "overshot": "tab:purple",
           "left the cube": "tab:red", "stuck at the cube": "tab:orange", "still pushing": "tab:blue",
@@ -169,9 +171,4 @@ def plot_failures(records: list[dict], env, title: str, path: Path) -> Path | No
     ax.grid(alpha=0.3)
     ax.set_title("success by start distance (5 equal-count bins)", fontsize=9)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -14,6 +14,7 @@ from matplotlib.patches import Circle, Rectangle  # noqa: E402
 from dpkit.envs.config import PushCubeConfig  # noqa: E402
 from dpkit.eval.episodes import read_episodes  # noqa: E402
 from dpkit.eval.failures import plot_failures  # noqa: E402
+from dpkit.figures import save_figure  # noqa: E402
 
 
 def draw_trajectories(ax, records: list[dict], env: PushCubeConfig, title: str) -> None:
@@ -55,11 +56,7 @@ def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Pa
     for name, records in per.items():
         fig, ax = plt.subplots(figsize=(4.2, 4.8))
         draw_trajectories(ax, records, env, name)
-        fig.tight_layout()
-        path = out / name / "trajectories.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out / name / "trajectories.png"))
         failures = plot_failures(records, env, f"Failures: {name}", out / name / "failures.png")
         if failures is not None:
             written.append(failures)
@@ -71,9 +68,5 @@ def plot_evaluation(out: Path, names: list[str], env: PushCubeConfig) -> list[Pa
             draw_trajectories(ax, per[name], env, name)
         for ax in list(axes.flat)[len(names):]:
             ax.axis("off")
-        fig.tight_layout()
-        path = out / "trajectories.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, out / "trajectories.png", dpi=100))
     return written

@@ -34,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from dpkit.config import DpkitError, save_config  # noqa: E402
 from dpkit.eval.seeds import seed_groups  # noqa: E402
 from dpkit.outputs import check_output, prepare_output  # noqa: E402
+from dpkit.figures import save_figure  # noqa: E402
 
 
 @dataclass
@@ -204,10 +205,7 @@ def success_figure(policies: list[dict], path: Path) -> Path:
     ax.set_ylabel("success rate [%] (95 % CI)")
     ax.set_ylim(0, 100)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def seed_figure(groups: list[dict], policies: list[dict], path: Path) -> Path:
@@ -233,10 +231,7 @@ def seed_figure(groups: list[dict], policies: list[dict], path: Path) -> Path:
     ax.set_ylim(0, 100)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _figures(policies: list[dict], out: Path, groups: list[dict] = ()) -> list[tuple[str, Path]]:

@@ -16,6 +16,7 @@ import numpy as np
 
 from dpkit.data.quality.config import SCORES
 from dpkit.data.quality.scores import QualityResult
+from dpkit.figures import save_figure
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:gray", "tab:olive")
 LABELS = {"smoothness": "smoothness", "coverage": "coverage", "diversity": "diversity",
@@ -157,10 +158,4 @@ def plot_quality(results: list[QualityResult], path: str | Path) -> Path:
         _diversity(fig.add_subplot(grid[2, :n]), results)
         _bars(fig.add_subplot(grid[2, n:]), results)
     fig.suptitle("data quality: " + " vs ".join(r.name for r in results), fontsize=12)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp" + path.suffix)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)

@@ -28,6 +28,7 @@ from scipy.stats import rankdata
 
 from dpkit.config import DpkitError
 from dpkit.data.quality.config import SCORES
+from dpkit.figures import save_figure
 from dpkit.stats import wilson_interval
 
 PREDICTORS = tuple(SCORES) + ("episodes",)
@@ -150,9 +151,4 @@ def scatter(result: dict, path: str | Path) -> Path:
     fig.suptitle(f"data-quality scores vs success: {len(result['stores'])} stores, one policy per store and "
                  f"training seed ({n} seed{'s' if n != 1 else ''}; grey: each seed, blue: mean with the pooled "
                  "95 % interval)", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=130)
