@@ -550,6 +550,191 @@ def quality_correlations(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+# ---------------------------------------------------------------------------------------------
+# docs/results.md's opening table: each of the seed's claims, the seed's figure, ours from the
+# results files, and a verdict by a rule fixed here (not by hand):
+#   A beats B      agrees when A's mean is higher and the pooled paired McNemar p < 0.05 (every
+#                  training seed's shared episodes); "the other way round" when B wins so; else level
+#   A ≈ B          agrees when that p ≥ 0.05
+#   fails          agrees when the policy keeps < 50 % of its own K = 10 teacher (the seed's
+#                  undistilled teacher kept 14 % at 2 steps, 1 % at 1 step)
+#   keeps          agrees when the student keeps ≥ 90 % of its teacher (the seed's Dest3: 94 %)
+#   predicts       agrees when the score's rank correlation with success is positive and its
+#                  interval excludes 0
+
+def _by_seed(root: Path, stem: str) -> list[dict]:
+    """Every published training seed of a recipe (``stem``.json, ``stem``-seedN.json), by seed."""
+    files = sorted((root / "benchmarks" / "results").glob(f"{stem}*.json"))
+    docs = [json.loads(f.read_text()) for f in files if f.stem == stem or f.stem.startswith(f"{stem}-seed")]
+    return sorted(docs, key=lambda d: d["vars"]["seed"])
+
+
+def _flat(doc: dict, steps=None) -> dict:
+    """A results file's policies by name (``steps``: only those evaluations, in this order)."""
+    out: dict = {}
+    for name in (steps or doc["evaluations"]):
+        out |= {p["name"]: p for p in doc["evaluations"].get(name, {}).get("policies", [])}
+    return out
+
+
+def _pooled_pair(pairs: list[tuple[dict, dict]]) -> dict:
+    """McNemar over every (training seed, episode) pair of two policies evaluated side by side."""
+    a = {(s, i): c == "1" for s, (x, _) in enumerate(pairs) for i, c in enumerate(x["episode_success"])}
+    b = {(s, i): c == "1" for s, (_, y) in enumerate(pairs) for i, c in enumerate(y["episode_success"])}
+    return paired_comparison(a, b)
+
+
+def _mean(pols: list[dict]) -> float:
+    return statistics.mean(p["success_rate"] for p in pols)
+
+
+def _ms(pols: list[dict]) -> str:
+    rates = [p["success_rate"] for p in pols]
+    return f"{_pct(statistics.mean(rates))}" + (f" ± {_pct(statistics.stdev(rates))}" if len(rates) > 1 else "") + " %"
+
+
+def _beats(a: list[dict], b: list[dict]) -> tuple[str, str]:
+    """(figure, verdict) of the claim "a beats b", each list one policy per training seed."""
+    pair = _pooled_pair(list(zip(a, b)))
+    fig = f"{_ms(a)} vs {_ms(b)} (paired p = {_p(pair['p_value'])})"
+    if pair["p_value"] < 0.05:
+        return fig, "yes" if _mean(a) > _mean(b) else "**no**: the other way round"
+    return fig, "**no**: level within the noise" + (" (same direction)" if _mean(a) > _mean(b) else "")
+
+
+def _level(a: list[dict], b: list[dict]) -> tuple[str, str]:
+    pair = _pooled_pair(list(zip(a, b)))
+    return (f"{_ms(a)} vs {_ms(b)} (paired p = {_p(pair['p_value'])})",
+            "yes: level within the noise" if pair["p_value"] >= 0.05 else "**no**: they differ")
+
+
+def _kept(pols: list[dict], teachers: list[dict]) -> float:
+    return statistics.mean(p["success_rate"] / t["success_rate"] for p, t in zip(pols, teachers))
+
+
+def _claims_5_1(root: Path) -> list[tuple]:
+    d = _load(root, "gen_colour_shift_3seed.json")
+    g = d["groups"]
+    n = len(g["seg-k10"]["seeds"])
+    recipe = "ε, relative actions, 5000 steps"
+
+    def ms(key, cond):
+        x = g[key][cond]
+        return f"{_pct(x['success_mean'])} ± {_pct(x['success_std'])} %"
+    p = d["between_groups"]["eval-plain: seg-k10 - rgb-k10"]["p_value"]
+    lost = {k: g[k]["eval-lighting"]["vs_reference_pooled"]["p_value"] for k in ("rgb-k10", "seg-k10")}
+    seg_keeps = lost["seg-k10"] >= 0.05 and lost["rgb-k10"] < 0.05
+    return [("segmentation ≈ RGB in distribution (Table 5.1)", "72.3 vs 71.0 %",
+             f"{ms('seg-k10', 'eval-plain')} vs {ms('rgb-k10', 'eval-plain')} (paired p = {_p(p)})", n, recipe,
+             "yes: level within the noise" if p >= 0.05 else "**no**: they differ"),
+            ("segmentation keeps its success under a lighting change (§5.2)", "–",
+             f"RGB {ms('rgb-k10', 'eval-plain')} → {ms('rgb-k10', 'eval-lighting')} (p = {_p(lost['rgb-k10'])}), "
+             f"segmentation {ms('seg-k10', 'eval-plain')} → {ms('seg-k10', 'eval-lighting')}"
+             + (" (the same episodes exactly)" if not g["seg-k10"]["eval-lighting"]["vs_reference_pooled"]["lost"] +
+                g["seg-k10"]["eval-lighting"]["vs_reference_pooled"]["won"] else ""), n, recipe,
+             "yes" if seg_keeps else "**no**")]
+
+
+def _claims_5_2(root: Path) -> list[tuple]:
+    docs = _by_seed(root, "table-5.2-small")
+    if not docs:
+        return []
+    pols = {n: [_flat(d)[n] for d in docs] for n in ("smooth", "grid")}
+    n_ep = pols["smooth"][0]["episodes"]
+    fig, verdict = _beats(pols["smooth"], pols["grid"])
+    sc = docs[0]["scores"]["scores"]
+    first = all(sc["smooth"][k] >= sc["grid"][k] for k in ("smoothness", "coverage", "diversity", "error_handling"))
+    return [("good (`smooth`) data train a better policy than bad (`grid`) data (Table 5.2)", "74.5 vs 71.0 %",
+             f"{fig}, {n_ep} episodes per seed", len(docs), "current defaults", verdict),
+            ("the quality scores rank the good data above the bad (Table 5.2)", "smoothness 63.2 vs 53.8",
+             f"smoothness {sc['smooth']['smoothness']:.1f} vs {sc['grid']['smoothness']:.1f}"
+             + (" (every score ranks `smooth` first)" if first else ""), "–", "current defaults",
+             "yes" if sc["smooth"]["smoothness"] > sc["grid"]["smoothness"] else "**no**")]
+
+
+def _claims_quality(root: Path) -> list[tuple]:
+    d = _quality_study(root)
+    c = d["correlations"]
+
+    def rho(k):
+        return f"{c[k]['rho']:+.2f} [{c[k]['ci95'][0]:+.2f}, {c[k]['ci95'][1]:+.2f}]"
+    ok = [k for k in ("smoothness", "coverage", "diversity", "error_handling")
+          if c[k]["rho"] is not None and c[k]["ci95"][0] > 0]
+    return [("the quality scores predict which data train the better policy (Table 5.2)", "implied",
+             f"over {len(d['stores'])} stores (docs/data-quality.md), ρ with success: smoothness {rho('smoothness')}, "
+             f"coverage {rho('coverage')}, diversity {rho('diversity')}, error handling {rho('error_handling')}; "
+             f"the number of demonstrations {rho('episodes')}", len(d["training_seeds"]),
+             "current defaults, 3000 steps",
+             f"yes for {', '.join(ok)}" if ok else "**no**: no score's interval lies above 0")]
+
+
+def _claims_5_4(root: Path) -> list[tuple]:
+    docs = _by_seed(root, "table-5.4-defaults-small")
+    if not docs:
+        return []
+    flat = [_flat(d) for d in docs]
+    teachers = [f["teacher-K10"] for f in flat]
+    n, recipe = len(docs), "current defaults"
+
+    def col(name):
+        return [f[name] for f in flat]
+
+    def fails(name, seed_fig, what):
+        k = _kept(col(name), teachers)
+        return (what, seed_fig, f"{_ms(col(name))} ({100 * k:.0f} % of the teacher's {_ms(teachers)})", n, recipe,
+                "yes" if k < 0.5 else "**no**")
+
+    def keeps(name, seed_fig, what, also=None):
+        k = _kept(col(name), teachers)
+        extra = "" if also is None else \
+            f"; dpkit's student {_ms(col(also))} ({100 * _kept(col(also), teachers):.0f} %)"
+        return (what, seed_fig, f"{_ms(col(name))} ({100 * k:.0f} %){extra}", n, recipe, "yes" if k >= 0.9 else "**no**")
+    fig, verdict = _beats(col("dest2-c2-K2"), col("dest2-c1-K2"))
+    return [fails("original-K2", "10.1 %", "the undistilled teacher fails at 2 steps (Table 5.4)"),
+            keeps("dest3-K2", "70.2 of 74.5 % (94 %)",
+                  "progressive distillation (Dest3) keeps the teacher's success at 2 steps (Table 5.4)",
+                  also="student-K2"),
+            ("combined schedule config 2 beats config 1 (Table 5.4)", "50.2 vs 35.8 %", fig, n, recipe, verdict)]
+
+
+def _claims_5_5(root: Path) -> list[tuple]:
+    docs = _by_seed(root, "table-5.5-small")
+    if not docs:
+        return []
+    evs = [{name: {p["name"]: p for p in e["policies"]} for name, e in d["evaluations"].items()} for d in docs]
+    sync = [_t55_mode(e, "sync") for e in evs]
+    free = [e["tc-free"]["teacher-K10-no-latency"] for e in evs]
+    n, recipe = len(docs), "current defaults, sync"
+
+    def col(name):
+        return [s[name] for s in sync]
+    k1 = _kept(col("teacher-K1"), free)
+    ones = max(("student-1-step", "dest3-1-step", "consistency-1"), key=lambda nm: _mean(col(nm)))
+    lift_fig, lift = _beats(col("dest3-1-step"), col("teacher-K1"))
+    two_fig, two = _beats(col("dest3-2-steps"), col("dest3-1-step"))
+    ours_fig, _ = _beats(col("student-2-steps"), col("student-1-step"))
+    win_fig, win = _beats(col(ones), col("teacher-K10"))
+    return [("the undistilled teacher fails at 1 step (Table 5.5)", "0.6 %",
+             f"{_ms(col('teacher-K1'))} ({100 * k1:.0f} % of the teacher's {_ms(free)} at K = 10 without latency)",
+             n, recipe, "yes" if k1 < 0.5 else "**no**"),
+            ("time-critical: distillation (Dest3) lifts the 1-step policy (Table 5.5)", "26.5 vs 0.6 %",
+             f"Dest3 vs the undistilled teacher at 1 step: {lift_fig}; dpkit's student {_ms(col('student-1-step'))}",
+             n, recipe, lift),
+            ("time-critical: the distilled 2-step student beats the 1-step one (Table 5.5)", "57.7 vs 26.5 %",
+             f"Dest3: {two_fig}; dpkit's student: {ours_fig}", n, recipe, two),
+            ("time-critical: a fast policy beats the K = 10 teacher once thinking costs time (the seed's premise)", "–",
+             f"best 1-step student ({ones}) vs the teacher at K = 10: {win_fig}", n, recipe, win)]
+
+
+def claims(root: Path) -> str:
+    """docs/results.md's opening table: the seed's claims, its figures, ours, and the verdict by
+    the rules above (the rules are printed under the table)."""
+    rows = _claims_5_1(root) + _claims_5_2(root) + _claims_quality(root) + _claims_5_4(root) + _claims_5_5(root)
+    lines = ["| claim (seed) | seed | ours | seeds | recipe | agrees? |", "|---|---|---|---|---|---|"]
+    lines += [f"| {c} | {s} | {o} | {n} | {r} | {v} |" for c, s, o, n, r, v in rows]
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -565,6 +750,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "quality-stores": quality_stores,
              "table-5.2": table_5_2,
              "table-5.4": table_5_4,
+             "claims": claims,
              "quality-correlations": quality_correlations}
 
 

@@ -148,3 +148,26 @@ def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(
     (res / "table-5.4-defaults-small-seed1.json").unlink()
     with pytest.raises(SystemExit, match="table-5.4-defaults-small.json is missing"):
         render.table_5_4(tmp_path)
+
+
+def test_the_claims_table_judges_each_claim_by_its_rule_from_the_files(tmp_path):
+    import json
+    root = _copy(tmp_path)
+    table = render.claims(root)
+    assert table.startswith("| claim (seed) | seed | ours | seeds | recipe | agrees? |")
+    row = next(line for line in table.splitlines() if "good (`smooth`) data" in line)
+    path = root / "benchmarks" / "results" / "table-5.2-small.json"
+    doc = json.loads(path.read_text())
+    grid = next(p for p in doc["evaluations"]["k10"]["policies"] if p["name"] == "grid")
+    grid["episode_success"] = "0" * len(grid["episode_success"])         # the bad data's policy never succeeds
+    grid["success_rate"] = 0.0
+    path.write_text(json.dumps(doc))
+    for f in path.parent.glob("table-5.2-small-seed*.json"):
+        f.unlink()
+    again = next(line for line in render.claims(root).splitlines() if "good (`smooth`) data" in line)
+    assert again != row and again.endswith("| 1 | current defaults | yes |") and "vs 0.0 %" in again
+    grid["episode_success"] = "1" * len(grid["episode_success"])          # ... or always does
+    grid["success_rate"] = 1.0
+    path.write_text(json.dumps(doc))
+    flipped = next(line for line in render.claims(root).splitlines() if "good (`smooth`) data" in line)
+    assert flipped.endswith("| **no**: the other way round |")
