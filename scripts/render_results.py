@@ -429,6 +429,10 @@ def table_5_2(root: Path) -> str:
     lines.append(f"| pooled ({len(seeds)} × {n_ep} ep.) | {_ci(pooled['smooth'])} | {_ci(pooled['grid'])} | – |")
     lines.append("| paired p (McNemar, per seed) | " + ", ".join(_p(_paired(a, b)) for a, b in
                                                           zip(pols["smooth"], pols["grid"])) + " | | – |")
+    if len(seeds) > 1:
+        pair = _pooled_pair(list(zip(pols["smooth"], pols["grid"])))
+        lines.append(f"| episodes won alone, all seeds paired (McNemar p = {_p(pair['p_value'])}) | {pair['a_only']} | "
+                     f"{pair['b_only']} | – |")
     seed_scores = {"smoothness": "63.2 / 53.8", "error_handling": "78.4 / 72.8"}
     for key in ("smoothness", "coverage", "diversity", "error_handling"):
         lines.append(f"| {key.replace('_', ' ')} | {scores['smooth'][key]:.1f} | {scores['grid'][key]:.1f} | "

@@ -120,6 +120,7 @@ def test_table_5_2_pools_the_training_seeds_and_pairs_each_seed(tmp_path):
     assert "| success at K = 10, mean ± sd of 2 training seeds (0, 1) | 65.0 ± 7.1 (60.0, 70.0) | 85.0 ± 7.1 (80.0, 90.0) |" in table
     assert "| pooled (2 × 10 ep.) | 65.0 [" in table and "| smoothness | 70.3 | 32.9 | 63.2 / 53.8 |" in table
     assert "| paired p (McNemar, per seed) | 0.5, 0.5 |" in table
+    assert "| episodes won alone, all seeds paired (McNemar p = 0.12) | 0 | 4 | – |" in table
 
 
 def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(tmp_path):
