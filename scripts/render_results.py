@@ -474,8 +474,9 @@ def table_5_4(root: Path) -> str:
     teachers = [b["teacher-K10"] for b in by_seed]
     n_ep = teachers[0]["episodes"]
     lines = ["| policy | K | " + " | ".join(f"seed {s}: success (kept)" for s in seeds) +
-             f" | mean ± sd | kept, mean | pooled ({len(seeds)} × {n_ep} ep.) | cost (each seed) | seed (1000 ep.) |",
-             "|---|---|" + "---|" * (len(seeds) + 5)]
+             f" | mean ± sd | kept, mean | pooled ({len(seeds)} × {n_ep} ep.) | vs undistilled at its K: won / lost, p "
+             "| cost (each seed) | seed (1000 ep.) |",
+             "|---|---|" + "---|" * (len(seeds) + 6)]
     for name, label, k, theirs in _T54_ROWS:
         rows = [b.get(name) for b in by_seed]
         if all(r is None for r in rows):
@@ -488,10 +489,16 @@ def table_5_4(root: Path) -> str:
         cost = [f"{100 * r['distill_seconds'] / r['train_seconds']:.1f} %" for r, _ in have
                 if r.get("distill_seconds") and r.get("train_seconds")]
         sd = statistics.stdev([r["success_rate"] for r, _ in have]) if len(have) > 1 else None
+        base = f"original-K{k}"
+        both = [(b[name], b[base]) for b in by_seed if name in b and base in b]
+        vs = "–"
+        if name not in ("teacher-K10", base) and both:
+            pair = _pooled_pair(both)
+            vs = f"{pair['a_only']} / {pair['b_only']}, p = {_p(pair['p_value'])}"
         lines.append(f"| {label} | {k} | " + " | ".join(cells) +
                      f" | {_mean_sd({'mean': statistics.mean(r['success_rate'] for r, _ in have), 'sd': sd})} | "
                      f"{'–' if name == 'teacher-K10' else f'{100 * statistics.mean(kept):.0f} %'} | "
-                     f"{_ci(_pool([r for r, _ in have]))} | {', '.join(cost) or '–'} | {theirs} |")
+                     f"{_ci(_pool([r for r, _ in have]))} | {vs} | {', '.join(cost) or '–'} | {theirs} |")
     goals = []
     for name, share in _T54_GOALS:
         kept = [b[name]["success_rate"] / t["success_rate"] for b, t in zip(by_seed, teachers) if name in b]

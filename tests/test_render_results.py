@@ -141,6 +141,7 @@ def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(
     table = render.table_5_4(tmp_path)
     assert "| teacher | 10 | 100.0 | 80.0 | 90.0 ± 14.1 | – | 90.0 [" in table
     assert "| 1 | 90.0 (90 %) | 80.0 (100 %) | 85.0 ± 7.1 | 95 % |" in table
+    assert "| – | 5.0 %, 12.0 % | – |" in table                            # no undistilled row to pair with
     assert "| original (undistilled) |" not in table                      # rows no file has are left out
     assert "student at K = 2 ≥ 97 % of its teacher on every seed: **met** (100.0 %, 100.0 %)" in table
     assert "student at K = 1 ≥ 95 % of its teacher on every seed: **missed** (90.0 %, 100.0 %)" in table
