@@ -281,8 +281,7 @@ def table_5_5(root: Path) -> str:
     d = _load(root, "table-5.5-small.json")
     files = {0: d} | {int(f.stem.rsplit("seed", 1)[1]): json.loads(f.read_text())
                       for f in sorted((root / "benchmarks" / "results").glob("table-5.5-small-seed*.json"))}
-    evs = {s: {name: {p["name"]: p for p in e["policies"]} for name, e in f["evaluations"].items()}
-           for s, f in files.items()}
+    evs = {s: _steps(f) for s, f in files.items()}
     ev = evs[0]
     free = ev.get("tc-free", {}).get("teacher-K10-no-latency")
     lines = []
@@ -409,17 +408,40 @@ def table_5_5(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _by_seed(root: Path, stem: str, required: bool = False) -> list[dict]:
+    """Every published training seed of a recipe (``stem``.json, ``stem``-seedN.json), by seed;
+    ``required``: none is an error (a rendered table quotes them)."""
+    files = sorted((root / "benchmarks" / "results").glob(f"{stem}*.json"))
+    docs = [json.loads(f.read_text()) for f in files if f.stem == stem or f.stem.startswith(f"{stem}-seed")]
+    if required and not docs:
+        raise SystemExit(f"error: benchmarks/results/{stem}.json is missing (a rendered table quotes it)")
+    return sorted(docs, key=lambda d: d["vars"]["seed"])
+
+
+def _flat(doc: dict) -> dict:
+    """A results file's policies by name, over all its evaluations (names unique across them)."""
+    return {p["name"]: p for ev in doc["evaluations"].values() for p in ev["policies"]}
+
+
+def _steps(doc: dict) -> dict:
+    """A results file's policies by evaluation step, then by name (Table 5.5 names a policy in every step)."""
+    return {name: {p["name"]: p for p in ev["policies"]} for name, ev in doc["evaluations"].items()}
+
+
+def _pooled_pair(pairs: list[tuple[dict, dict]]) -> dict:
+    """McNemar over every (training seed, episode) pair of two policies evaluated side by side."""
+    a = {(s, i): c == "1" for s, (x, _) in enumerate(pairs) for i, c in enumerate(x["episode_success"])}
+    b = {(s, i): c == "1" for s, (_, y) in enumerate(pairs) for i, c in enumerate(y["episode_success"])}
+    return paired_comparison(a, b)
+
+
 def table_5_2(root: Path) -> str:
     """docs/results.md's Table 5.2 on the current defaults: each training seed's file
     (table-5.2-small.json, -seedN.json), smooth vs grid with the scores beside."""
-    files = sorted((root / "benchmarks" / "results").glob("table-5.2-small*.json"))
-    if not files:
-        raise SystemExit("error: benchmarks/results/table-5.2-small.json is missing (a rendered table quotes it)")
-    docs = sorted((json.loads(f.read_text()) for f in files), key=lambda d: d["vars"]["seed"])
+    docs = _by_seed(root, "table-5.2-small", required=True)
     scores = docs[0]["scores"]["scores"]
     seeds = [d["vars"]["seed"] for d in docs]
-    pols = {n: [next(p for p in d["evaluations"]["k10"]["policies"] if p["name"] == n) for d in docs]
-            for n in ("smooth", "grid")}
+    pols = {n: [_flat(d)[n] for d in docs] for n in ("smooth", "grid")}
     n_ep = pols["smooth"][0]["episodes"]
     lines = ["| | good (`smooth`) | bad (`grid`) | seed: good / bad |", "|---|---|---|---|"]
     lines.append(f"| success at K = 10, mean ± sd of {len(seeds)} training seed{'s' if len(seeds) > 1 else ''} "
@@ -465,12 +487,9 @@ def table_5_4(root: Path) -> str:
     (table-5.4-defaults-small.json, -seedN.json); each student over its own seed's teacher at
     K = 10 on the same episodes, what distilling cost against the teacher's training, and the
     issue's distillation goals per seed."""
-    files = sorted((root / "benchmarks" / "results").glob("table-5.4-defaults-small*.json"))
-    if not files:
-        raise SystemExit("error: benchmarks/results/table-5.4-defaults-small.json is missing (a rendered table quotes it)")
-    docs = sorted((json.loads(f.read_text()) for f in files), key=lambda d: d["vars"]["seed"])
+    docs = _by_seed(root, "table-5.4-defaults-small", required=True)
     seeds = [d["vars"]["seed"] for d in docs]
-    by_seed = [{p["name"]: p for ev in d["evaluations"].values() for p in ev["policies"]} for d in docs]
+    by_seed = [_flat(d) for d in docs]
     teachers = [b["teacher-K10"] for b in by_seed]
     n_ep = teachers[0]["episodes"]
     lines = ["| policy | K | " + " | ".join(f"seed {s}: success (kept)" for s in seeds) +
@@ -506,8 +525,8 @@ def table_5_4(root: Path) -> str:
             goals.append(f"{name.replace('-K', ' at K = ')} ≥ {100 * share:.0f} % of its teacher on every seed: "
                          f"**{'met' if min(kept) >= share else 'missed'}** "
                          f"({', '.join(f'{100 * x:.1f} %' for x in kept)})")
-    costs = [b[n]["distill_seconds"] / b[n]["train_seconds"] for b in by_seed for n in ("student-K1",)
-             if b.get(n, {}).get("distill_seconds") and b[n].get("train_seconds")]
+    costs = [b["student-K1"]["distill_seconds"] / b["student-K1"]["train_seconds"] for b in by_seed
+             if b.get("student-K1", {}).get("distill_seconds") and b["student-K1"].get("train_seconds")]
     if costs:
         goals.append(f"the student's distillation ≤ 10 % of its teacher's training time: "
                      f"**{'met' if max(costs) <= 0.10 else 'missed'}** ({', '.join(f'{100 * c:.1f} %' for c in costs)})")
@@ -573,28 +592,6 @@ def quality_correlations(root: Path) -> str:
 #   predicts       agrees when the score's rank correlation with success is positive and its
 #                  interval excludes 0
 
-def _by_seed(root: Path, stem: str) -> list[dict]:
-    """Every published training seed of a recipe (``stem``.json, ``stem``-seedN.json), by seed."""
-    files = sorted((root / "benchmarks" / "results").glob(f"{stem}*.json"))
-    docs = [json.loads(f.read_text()) for f in files if f.stem == stem or f.stem.startswith(f"{stem}-seed")]
-    return sorted(docs, key=lambda d: d["vars"]["seed"])
-
-
-def _flat(doc: dict, steps=None) -> dict:
-    """A results file's policies by name (``steps``: only those evaluations, in this order)."""
-    out: dict = {}
-    for name in (steps or doc["evaluations"]):
-        out |= {p["name"]: p for p in doc["evaluations"].get(name, {}).get("policies", [])}
-    return out
-
-
-def _pooled_pair(pairs: list[tuple[dict, dict]]) -> dict:
-    """McNemar over every (training seed, episode) pair of two policies evaluated side by side."""
-    a = {(s, i): c == "1" for s, (x, _) in enumerate(pairs) for i, c in enumerate(x["episode_success"])}
-    b = {(s, i): c == "1" for s, (_, y) in enumerate(pairs) for i, c in enumerate(y["episode_success"])}
-    return paired_comparison(a, b)
-
-
 def _mean(pols: list[dict]) -> float:
     return statistics.mean(p["success_rate"] for p in pols)
 
@@ -611,12 +608,6 @@ def _beats(a: list[dict], b: list[dict]) -> tuple[str, str]:
     if pair["p_value"] < 0.05:
         return fig, "yes" if _mean(a) > _mean(b) else "**no**: the other way round"
     return fig, "**no**: level within the noise" + (" (same direction)" if _mean(a) > _mean(b) else "")
-
-
-def _level(a: list[dict], b: list[dict]) -> tuple[str, str]:
-    pair = _pooled_pair(list(zip(a, b)))
-    return (f"{_ms(a)} vs {_ms(b)} (paired p = {_p(pair['p_value'])})",
-            "yes: level within the noise" if pair["p_value"] >= 0.05 else "**no**: they differ")
 
 
 def _kept(pols: list[dict], teachers: list[dict]) -> float:
@@ -712,7 +703,7 @@ def _claims_5_5(root: Path) -> list[tuple]:
     docs = _by_seed(root, "table-5.5-small")
     if not docs:
         return []
-    evs = [{name: {p["name"]: p for p in e["policies"]} for name, e in d["evaluations"].items()} for d in docs]
+    evs = [_steps(d) for d in docs]
     sync = [_t55_mode(e, "sync") for e in evs]
     free = [e["tc-free"]["teacher-K10-no-latency"] for e in evs]
     n, recipe = len(docs), "current defaults, sync"
