@@ -6,14 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def save_figure(fig, path: str | Path, dpi: int = 110, layout: bool = True) -> Path:
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     """Write ``fig`` to ``path`` (its suffix picks the format) and close it; returns the path."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
     try:
-        if layout:
-            fig.tight_layout()
+        fig.tight_layout()
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.stem + ".tmp" + path.suffix)
         fig.savefig(tmp, dpi=dpi)
