@@ -435,6 +435,30 @@ def _pooled_pair(pairs: list[tuple[dict, dict]]) -> dict:
     return paired_comparison(a, b)
 
 
+def table_5_1(root: Path) -> str:
+    """docs/results.md's Table 5.1 on the current defaults (experiments/table-5.1-defaults.yaml):
+    each training seed's file, RGB vs segmentation at K = 10 on the same episodes."""
+    docs = _by_seed(root, "table-5.1-defaults-small", required=True)
+    seeds = [d["vars"]["seed"] for d in docs]
+    names = ("RGB-K10", "segmentation-K10")
+    pols = {n: [_flat(d)[n] for d in docs] for n in names}
+    n_ep = pols[names[0]][0]["episodes"]
+    lines = ["| | RGB | segmentation | seed: RGB / segmentation |", "|---|---|---|---|"]
+    lines.append(f"| success at K = 10, mean ± sd of {len(seeds)} training seed{'s' if len(seeds) > 1 else ''} "
+                 f"({', '.join(map(str, seeds))}) | " + " | ".join(_over_seeds([p["success_rate"] for p in pols[n]])
+                                                          for n in names) + " | 71.0 / 72.3 |")
+    lines.append(f"| pooled ({len(seeds)} × {n_ep} ep.) | " + " | ".join(_ci(_pool(pols[n])) for n in names) + " | – |")
+    lines.append("| paired p (McNemar, per seed) | " + ", ".join(_p(_paired(a, b)) for a, b in
+                                                          zip(*(pols[n] for n in names))) + " | | – |")
+    if len(seeds) > 1:
+        pair = _pooled_pair(list(zip(*(pols[n] for n in names))))
+        lines.append(f"| episodes won alone, all seeds paired (McNemar p = {_p(pair['p_value'])}) | {pair['a_only']} | "
+                     f"{pair['b_only']} | – |")
+    lines.append("| training time per seed (s) | " + " | ".join(", ".join(f"{p['train_seconds']:.0f}" for p in pols[n])
+                                                         for n in names) + " | – |")
+    return "\n".join(lines) + "\n"
+
+
 def table_5_2(root: Path) -> str:
     """docs/results.md's Table 5.2 on the current defaults: each training seed's file
     (table-5.2-small.json, -seedN.json), smooth vs grid with the scores beside."""
@@ -615,6 +639,15 @@ def _kept(pols: list[dict], teachers: list[dict]) -> float:
 
 
 def _claims_5_1(root: Path) -> list[tuple]:
+    docs = _by_seed(root, "table-5.1-defaults-small")
+    rows = []
+    if docs:                                    # Table 5.1 on the current defaults, once published
+        seg, rgb = ([_flat(d)[n] for d in docs] for n in ("segmentation-K10", "RGB-K10"))
+        pair = _pooled_pair(list(zip(seg, rgb)))
+        rows.append(("segmentation ≈ RGB in distribution (Table 5.1)", "72.3 vs 71.0 %",
+                     f"{_ms(seg)} vs {_ms(rgb)} (paired p = {_p(pair['p_value'])}), {seg[0]['episodes']} episodes per seed",
+                     len(docs), "current defaults",
+                     "yes: level within the noise" if pair["p_value"] >= 0.05 else "**no**: they differ"))
     d = _load(root, "gen_colour_shift_3seed.json")
     g = d["groups"]
     n = len(g["seg-k10"]["seeds"])
@@ -626,9 +659,10 @@ def _claims_5_1(root: Path) -> list[tuple]:
     p = d["between_groups"]["eval-plain: seg-k10 - rgb-k10"]["p_value"]
     lost = {k: g[k]["eval-lighting"]["vs_reference_pooled"]["p_value"] for k in ("rgb-k10", "seg-k10")}
     seg_keeps = lost["seg-k10"] >= 0.05 and lost["rgb-k10"] < 0.05
-    return [("segmentation ≈ RGB in distribution (Table 5.1)", "72.3 vs 71.0 %",
+    plain = ("segmentation ≈ RGB in distribution (Table 5.1)", "72.3 vs 71.0 %",
              f"{ms('seg-k10', 'eval-plain')} vs {ms('rgb-k10', 'eval-plain')} (paired p = {_p(p)})", n, recipe,
-             "yes: level within the noise" if p >= 0.05 else "**no**: they differ"),
+             "yes: level within the noise" if p >= 0.05 else "**no**: they differ")
+    return (rows or [plain]) + [
             ("segmentation keeps its success under a lighting change (§5.2)", "–",
              f"RGB {ms('rgb-k10', 'eval-plain')} → {ms('rgb-k10', 'eval-lighting')} (p = {_p(lost['rgb-k10'])}), "
              f"segmentation {ms('seg-k10', 'eval-plain')} → {ms('seg-k10', 'eval-lighting')}"
@@ -750,6 +784,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "state-goal-failures": failures("state_goal_failures.json"),
              "table-5.5": table_5_5,
              "quality-stores": quality_stores,
+             "table-5.1": table_5_1,
              "table-5.2": table_5_2,
              "table-5.4": table_5_4,
              "claims": claims,

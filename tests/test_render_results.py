@@ -123,6 +123,29 @@ def test_table_5_2_pools_the_training_seeds_and_pairs_each_seed(tmp_path):
     assert "| episodes won alone, all seeds paired (McNemar p = 0.12) | 0 | 4 | – |" in table
 
 
+def test_table_5_1_pairs_rgb_and_segmentation_and_the_claim_moves_to_it(tmp_path):
+    import json
+    root = _copy(tmp_path)
+    res = root / "benchmarks" / "results"
+    with pytest.raises(SystemExit, match="table-5.1-defaults-small.json is missing"):
+        render.table_5_1(root)
+    before = next(line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line)
+    assert "ε, relative actions" in before                               # the colour-shift run until then
+    for seed, (a, b) in enumerate(((6, 8), (7, 10))):
+        pols = [{"name": n, "successes": k, "episodes": 10, "success_rate": k / 10, "train_seconds": 3000.0 + seed,
+                 "episode_success": "1" * k + "0" * (10 - k)} for n, k in (("RGB-K10", a), ("segmentation-K10", b))]
+        doc = {"vars": {"seed": seed}, "evaluations": {"k10": {"policies": pols}}}
+        (res / ("table-5.1-defaults-small.json" if seed == 0 else f"table-5.1-defaults-small-seed{seed}.json")
+         ).write_text(json.dumps(doc))
+    table = render.table_5_1(root)
+    assert "| success at K = 10, mean ± sd of 2 training seeds (0, 1) | 65.0 ± 7.1 (60.0, 70.0) | 90.0 ± 14.1 (80.0, 100.0) |" in table
+    assert "| episodes won alone, all seeds paired (McNemar p = 0.062) | 0 | 5 | – |" in table
+    assert "| training time per seed (s) | 3000, 3001 | 3000, 3001 | – |" in table
+    row = next(line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line)
+    assert "90.0 ± 14.1 % vs 65.0 ± 7.1 %" in row and "| 2 | current defaults | yes: level within the noise |" in row
+    assert sum("in distribution (Table 5.1)" in line for line in render.claims(root).splitlines()) == 1
+
+
 def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(tmp_path):
     import json
     res = tmp_path / "benchmarks" / "results"
