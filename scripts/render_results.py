@@ -771,6 +771,24 @@ def claims(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def generic_toy(root: Path) -> str:
+    """docs/generic-envs.md's worked example (benchmarks/generic_toy.py)."""
+    d = _load(root, "generic_toy.json")
+    r = d["rows"]
+    lines = ["| policy | success | 95 % CI | mean steps (successful) |", "|---|---|---|---|"]
+    for key, label in (("policy-dict", "trained, Dict env (`eval`)"),
+                       ("policy-box", "trained, Box env through the obs mapping (`eval-box`)"),
+                       ("zero", "zero action (`--expert zero`)"), ("random", "random action (`--expert random`)"),
+                       ("expert", "scripted expert"),
+                       ("short-sample", f"x₀ prediction, narrow U-Net, {d['short_steps']} steps"),
+                       ("short-epsilon", f"ε prediction, narrow U-Net, {d['short_steps']} steps")):
+        x = r[key]
+        steps = x.get("trajectory_steps_success")
+        lines.append(f"| {label} | {x['successes']} / {x['episodes']} ({_pct(x['success_rate'])} %) | "
+                     f"{_pct(x['ci95'][0])}–{_pct(x['ci95'][1])} % | {'—' if steps is None else f'{steps:.1f}'} |")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -788,6 +806,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "table-5.2": table_5_2,
              "table-5.4": table_5_4,
              "claims": claims,
+             "generic-toy": generic_toy,
              "quality-correlations": quality_correlations}
 
 
