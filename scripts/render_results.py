@@ -789,6 +789,24 @@ def generic_toy(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def engines(root: Path) -> str:
+    """docs/engines.md: eager vs the exported ONNX graph, chunk latency at batch 1 (benchmarks/engines.py)."""
+    d = _load(root, "engines_cpu.json")
+    lines = ["| policy | parameters | K | eager (ms) | ONNX Runtime (ms) | eager / ONNX | eager U-Net forward (ms) | "
+             "max abs action diff |", "|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['preset']} {r['obs'].replace('+', ' + ')} | {r['parameters'] / 1e6:.2f} M | {r['steps']} | "
+                     f"{r['eager_ms']:.2f} | {r['onnx_ms']:.2f} | {r['speedup']:.2f}× | {r['eager_unet_forward_ms']:.2f} | "
+                     f"{r['parity_max_abs_diff']:.0e} |")
+    tiny = next((r for r in d["rows"] if r["preset"] == "tiny" and r["steps"] == 1), None)
+    if tiny:
+        ok = tiny["speedup"] >= 3
+        lines.append(f"\nGoal (issue 28): the tiny 1-step chunk ≥ 3× faster than eager in the same run: "
+                     f"**{'met' if ok else 'missed'}** ({tiny['speedup']:.2f}×; {d['threads']} threads, median of "
+                     f"{d['runs']} calls × 3 alternating rounds).")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -807,6 +825,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "table-5.4": table_5_4,
              "claims": claims,
              "generic-toy": generic_toy,
+             "engines": engines,
              "quality-correlations": quality_correlations}
 
 

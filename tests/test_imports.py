@@ -12,7 +12,7 @@ FLOORS = {
     "envs": 1, "outputs": 1,      # outputs imports config (its DpkitError), so not on config's floor
     "data": 2,
     "record": 3, "policy": 3,
-    "distill": 4, "adapt": 4,
+    "distill": 4, "adapt": 4, "engines": 4,   # engines: exported graphs of policy/'s models
     "factory": 5,                 # the one loader of any checkpoint
     "serve": 6,                   # the policy server (loads through factory) and RemotePolicy (eval uses it)
     "eval": 7,

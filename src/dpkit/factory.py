@@ -4,7 +4,8 @@
 The packages below never import this module; it dispatches on the checkpoint's
 recorded ``kind``: a diffusion policy (a teacher or any distilled student: how it
 samples is in its config) is built by :mod:`dpkit.policy`; an adaptive policy's
-base (and prober) are loaded here first and handed to :mod:`dpkit.adapt`.
+base (and prober) are loaded here first and handed to :mod:`dpkit.adapt`; an exported
+chunk graph (``kind: onnx``) is run by :mod:`dpkit.engines.onnx`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ def load_policy(path: str | Path, sampler: str = "") -> Policy:
         return load_adaptive(resolve(path), meta, base, prober)
     if kind in ("diffusion", "consistency"):
         return load_diffusion_policy(path, sampler=sampler, meta=meta)
+    if kind == "onnx":
+        if sampler:
+            raise DpkitError(f"checkpoint {path} is an exported graph: its sampler is fixed at export "
+                             f"(dpkit export-policy --sampler)")
+        from dpkit.engines.onnx import load_onnx_policy
+        return load_onnx_policy(path, meta=meta)
     raise DpkitError(f"checkpoint {path}: unknown policy kind '{kind}'")
 
 

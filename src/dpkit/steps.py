@@ -58,6 +58,7 @@ STEPS: dict[str, Step] = {
                   inputs=("policy", "data", "prober"), done="policy/policy.json", progress=False),
     "eval": Step("closed-loop evaluation of policies",
                  "dpkit.eval.config:EvalConfig", "dpkit.eval.evaluate:evaluate", inputs=("checkpoints",)),
+    "export-policy": Step("export a diffusion policy's chunk at a fixed K as one ONNX graph (dpkit eval runs it)"),
     "serve": Step("serve a policy checkpoint over ZeroMQ (for eval --remote and other frameworks)"),
     "profile": Step("measure this machine's latency profile (a + b * NFE per call) for --latency profile"),
     "report": Step("Markdown + HTML report comparing evaluation results",

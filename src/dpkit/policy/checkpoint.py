@@ -42,7 +42,7 @@ def git_commit() -> str | None:
 
 
 def write_dir_atomically(final: Path, files: dict[str, object]) -> Path:
-    """Write ``{name: dict of tensors | JSON-able}`` into directory ``final`` atomically."""
+    """Write ``{name: dict of tensors | bytes | JSON-able}`` into directory ``final`` atomically."""
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
@@ -53,6 +53,8 @@ def write_dir_atomically(final: Path, files: dict[str, object]) -> Path:
         if name.endswith(".safetensors"):
             tensors = {k: v.detach().contiguous().cpu() for k, v in content.items()}
             save_file(tensors, str(tmp / name))
+        elif isinstance(content, bytes):          # a serialised graph (dpkit.engines)
+            (tmp / name).write_bytes(content)
         else:
             (tmp / name).write_text(json.dumps(content, indent=1))
     if final.exists():

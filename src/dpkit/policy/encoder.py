@@ -45,8 +45,9 @@ class SpatialSoftmax(nn.Module):
         self.keypoints = keypoints
 
     def forward(self, x):
-        b, _, h, w = x.shape
-        logits = self.proj(x).flatten(2)                        # (B, K, H*W)
+        b = x.shape[0]
+        h, w = int(x.shape[-2]), int(x.shape[-1])              # constants in an exported graph (a 1-wide
+        logits = self.proj(x).flatten(2)                        # linspace would divide by 0 there); (B, K, H*W)
         attn = logits.softmax(-1)
         ys = torch.linspace(-1, 1, h, device=x.device, dtype=x.dtype)
         xs = torch.linspace(-1, 1, w, device=x.device, dtype=x.dtype)
