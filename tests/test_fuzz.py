@@ -603,7 +603,7 @@ ALLOWED_NEGATIVE = {("eval", "crash_episode"), ("eval", "gym.success.threshold")
                     ("record-gym", "gym.success.threshold")}
 # The commands and their inputs (cheap settings: a value wrongly accepted runs briefly).
 COMMANDS = ("record", "train", "eval", "distill", "adapt", "serve", "view", "score", "filter", "export",
-            "import", "info", "report", "record-gym", "experiment")
+            "import", "info", "report", "record-gym", "experiment", "export-policy")
 
 
 def _base(command, d: dict) -> list:
@@ -617,7 +617,8 @@ def _base(command, d: dict) -> list:
             "filter": [s, "--out", out / "f.zarr"], "export": [s, "--out", out / "x", "--format", "npz"],
             "import": [s, "--out", out / "i.zarr"], "info": [s], "report": [out, "--out", out / "rep"],
             "record-gym": ["--out", out / "g.zarr", "--env_id", "Pendulum-v1", "--expert", "zero", "--episodes", "1",
-                           "--gym.max_steps", "5", "--progress", "false"], "experiment": [out / "none.yaml"]}[command]
+                           "--gym.max_steps", "5", "--progress", "false"], "experiment": [out / "none.yaml"],
+            "export-policy": [ck, "--out", out / "xp", "--steps", "1", "--check", "false"]}[command]
 
 
 def _wrong_cli_value(tp, rng):

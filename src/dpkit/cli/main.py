@@ -26,7 +26,7 @@ def _print_help() -> None:
     print(USAGE)
     print()
     for name, text in COMMANDS.items():
-        print(f"  {name:<11} {text}")
+        print(f"  {name:<13} {text}")
 
 
 def _module(name: str):
