@@ -30,18 +30,30 @@ import torch
 from dpkit.config import from_dict
 from dpkit.policy.config import PolicyConfig, preset
 from dpkit.policy.diffusion import DiffusionModel
+from dpkit.policy.base import resolve_device
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 from dpkit.policy.normalizer import Normalizer
 from dpkit.policy.samplers import sampler_names
 
 
+DEVICE = torch.device("cpu")
+
+
+def sync() -> None:
+    """Wait for the GPU's queued work (a timed call ends when its kernels have run)."""
+    if DEVICE.type == "cuda":
+        torch.cuda.synchronize(DEVICE)
+
+
 def median_time(fn, runs: int, warmup: int = 2) -> float:
     for _ in range(warmup):
         fn()
+    sync()
     times = []
     for _ in range(runs):
         t = time.perf_counter()
         fn()
+        sync()
         times.append(time.perf_counter() - t)
     return statistics.median(times)
 
@@ -53,10 +65,12 @@ def median_times(fns: dict, runs: int, warmup: int = 1) -> dict[str, float]:
         for fn in fns.values():
             fn()
     times: dict[str, list[float]] = {name: [] for name in fns}
+    sync()
     for _ in range(runs):
         for name, fn in fns.items():
             t = time.perf_counter()
             fn()
+            sync()
             times[name].append(time.perf_counter() - t)
     return {name: statistics.median(v) for name, v in times.items()}
 
@@ -66,7 +80,7 @@ def build(name: str, sampler: str = "ddim") -> DiffusionPolicy:
     norm = Normalizer({"ee_pos": {"min": [0.1, -0.5], "max": [0.8, 0.5]},
                        "action": {"min": [0.1, -0.5], "max": [0.8, 0.5]}})
     torch.manual_seed(0)
-    return DiffusionPolicy(cfg, DiffusionModel(cfg, lowdim_dim=2, action_dim=2), norm)
+    return DiffusionPolicy(cfg, DiffusionModel(cfg, lowdim_dim=2, action_dim=2), norm).to(DEVICE)
 
 
 def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interleave: bool = False,
@@ -86,8 +100,8 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
         with torch.no_grad():
             images, low = pol.prepare(obs)
             cond = model.encode(images, low)
-            x = torch.randn(b, pol.horizon, pol.action_dim)
-            t = torch.full((b,), 50)
+            x = torch.randn(b, pol.horizon, pol.action_dim, device=DEVICE)
+            t = torch.full((b,), 50, device=DEVICE)
             timers = {"encoder": lambda: model.encode(*pol.prepare(obs)), "unet": lambda: model.unet(x, t, cond)}
             if interleave:
                 rows = {}
@@ -114,9 +128,9 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     bsz = 64
-    images = {"rgb": torch.rand(bsz, 2, 3, 96, 96) * 2 - 1}
-    low = torch.rand(bsz, 2, 2) * 2 - 1
-    act = torch.rand(bsz, 16, 2) * 2 - 1
+    images = {"rgb": torch.rand(bsz, 2, 3, 96, 96, device=DEVICE) * 2 - 1}
+    low = torch.rand(bsz, 2, 2, device=DEVICE) * 2 - 1
+    act = torch.rand(bsz, 16, 2, device=DEVICE) * 2 - 1
 
     def step():
         loss = model.loss(images, low, act)
@@ -146,9 +160,12 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0,
                     help="torch threads (0: all cores). On a loaded machine use 1: with more threads than free "
                          "cores, the many small ops of a sampling loop wait on each other")
+    ap.add_argument("--device", default="cpu", help="auto | cpu | cuda[:N] | mps (where the networks run)")
     args = ap.parse_args()
+    global DEVICE
+    DEVICE = resolve_device(args.device)
     torch.set_num_threads(args.threads or os.cpu_count() or 1)
-    res = {"device": "cpu", "threads": torch.get_num_threads(), "torch": torch.__version__,
+    res = {"device": str(DEVICE) + (f" ({torch.cuda.get_device_name(DEVICE)})" if DEVICE.type == "cuda" else ""), "threads": torch.get_num_threads(), "torch": torch.__version__,
            "interleave": args.interleave, "presets": []}
     for name in args.presets.split(","):
         res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],

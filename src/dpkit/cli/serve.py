@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from dpkit.config import DpkitError
 from dpkit.serve.protocol import DEFAULT_PORT, MAX_BATCH, MAX_BYTES
 
-USAGE = "CKPT [--host 127.0.0.1] [--port 5555] [--sampler NAME] [--threads N] [--max_batch 256] [--max_mb 64]"
+USAGE = "CKPT [--host 127.0.0.1] [--port 5555] [--sampler NAME] [--threads N] [--device auto] [--max_batch 256] [--max_mb 64]"
 POSITIONAL = "checkpoint"
 
 
@@ -26,6 +26,7 @@ class Config:
     port: int = DEFAULT_PORT        # 0: a free port (the printed line names it)
     sampler: str = ""               # replaces the checkpoint's sampler; empty: its own
     threads: int = 1                # torch threads (0: torch's default)
+    device: str = "auto"            # the network's device: auto (a CUDA GPU, else MPS, else CPU) | cpu | cuda[:N] | mps
     max_batch: int = MAX_BATCH      # rows of one request
     max_mb: float = MAX_BYTES / 2 ** 20     # MiB of one request
 
@@ -40,6 +41,8 @@ class Config:
             from dpkit.policy.samplers import sampler_names
             if self.sampler not in sampler_names():
                 raise DpkitError(f"unknown sampler '{self.sampler}' (known: {', '.join(sampler_names())})")
+        from dpkit.policy.base import resolve_device
+        resolve_device(self.device)
 
 
 def _terminate(signum, frame):
@@ -53,7 +56,7 @@ def run(cfg: Config) -> int:
     try:
         serve(cfg.checkpoint, cfg.host, cfg.port, sampler=cfg.sampler, threads=cfg.threads,
               max_batch=cfg.max_batch, max_bytes=int(cfg.max_mb * 2 ** 20),
-              announce=lambda line: print(line, flush=True))
+              announce=lambda line: print(line, flush=True), device=cfg.device)
     except KeyboardInterrupt:
         print("dpkit serve: stopped", file=sys.stderr)
     finally:

@@ -56,6 +56,9 @@ class EvalConfig:
     trajectories: bool = True
     progress: bool = True
     threads: int = 1                # torch threads per worker (results depend on it, not on workers)
+    # where each worker's network runs: auto (a CUDA GPU, else MPS, else the CPU) | cpu | cuda[:N] | mps;
+    # the seeded noise is drawn on the CPU, so episodes differ across devices only by float rounding
+    device: str = "auto"
     action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
     # how a chunk meets the clock: sync (hold while thinking) | async (keep moving, skip stale
     # actions) | rtc (async, the next chunk inpainted on the committed actions): docs/realtime.md
@@ -111,7 +114,8 @@ class EvalConfig:
             load_profile(self.latency_profile or "rtx3080-seed")      # a bad name or file fails here, in one line
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
-        from dpkit.policy.base import EXECUTIONS
+        from dpkit.policy.base import EXECUTIONS, resolve_device
+        resolve_device(self.device)            # a bad name or a missing GPU fails here, in one line
         from dpkit.policy.guidance import Guide
         if self.execution not in EXECUTIONS:
             raise DpkitError(f"unknown execution '{self.execution}' (known: {', '.join(EXECUTIONS)})")

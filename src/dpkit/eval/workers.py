@@ -23,26 +23,31 @@ from dpkit.stats import latency_summary
 CRASH_MARKER = "crash-injected"     # in OUT: EvalConfig.crash_episode's worker has exited once
 
 
-def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0):
-    """The policy of an entry: a checkpoint, or a policy server's ``tcp://HOST:PORT``."""
+def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, device="cpu"):
+    """The policy of an entry: a checkpoint (its network on ``device``), or a policy server's
+    ``tcp://HOST:PORT`` (the server chooses its device)."""
     if str(ckpt).startswith("tcp://"):
         from dpkit.serve.remote import RemotePolicy
         policy = RemotePolicy(ckpt, timeout_s=remote_timeout_s)
     else:
         from dpkit.factory import load_policy
+        from dpkit.policy.base import resolve_device
         policy = load_policy(ckpt, sampler=sampler)
+        dev = resolve_device(device)
+        if dev.type != "cpu":
+            policy = policy.to(dev)
     if action_steps:
         policy.n_action_steps = int(action_steps)
     return policy
 
 
 def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, action_steps, sampler,
-                 remote_timeout_s, tasks, results, bench):
+                 remote_timeout_s, device, tasks, results, bench):
     try:
         import torch
         torch.set_num_threads(max(1, threads))
         from dpkit.eval.gym_rollout import make_envs
-        policy = _load(ckpt, action_steps, sampler, remote_timeout_s)
+        policy = _load(ckpt, action_steps, sampler, remote_timeout_s, device)
         envs, run_group = make_envs(env_dict, group_size)
         if bench:
             results.put(("bench", wid, None, _batch1_latency(policy, envs[0], steps)))
@@ -122,7 +127,7 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     import torch
     torch.set_num_threads(max(1, cfg.threads))
     from dpkit.eval.gym_rollout import make_envs
-    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s)
+    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s, cfg.device)
     envs, run_group = make_envs(to_dict(env_cfg), cfg.group)
     bench = _batch1_latency(policy, envs[0], entry.steps)
     spec = video_spec(cfg, entry, env_cfg)
@@ -151,7 +156,7 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
     crash_hook = (int(cfg.crash_episode), str(Path(cfg.out) / CRASH_MARKER))    # fault injection (tests)
     spec = video_spec(cfg, entry, env_cfg)
     args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, max(1, cfg.threads), crash_hook,
-            cfg.action_steps, cfg.sampler, cfg.remote_timeout_s)
+            cfg.action_steps, cfg.sampler, cfg.remote_timeout_s, cfg.device)
     workers = {w: _Worker(ctx, w, args, results) for w in range(workers_n)}
     pending = list(groups)
     episodes_of = dict(groups)

@@ -47,8 +47,37 @@ from typing import Callable
 import numpy as np
 import torch
 
+from dpkit.config import DpkitError
+
 
 EXECUTIONS = ("sync", "async", "rtc")
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto``: the first CUDA GPU, else Apple's MPS, else the CPU; ``cpu``, ``cuda``,
+    ``cuda:N`` or ``mps`` as asked, with a one-line error where this machine has none."""
+    name = str(name or "auto").strip().lower()
+    if name == "auto":
+        if torch.cuda.is_available():
+            return torch.device("cuda")
+        mps = getattr(torch.backends, "mps", None)
+        return torch.device("mps" if mps is not None and mps.is_available() else "cpu")
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise DpkitError(f"unknown device '{name}' (known: auto, cpu, cuda, cuda:N, mps)") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise DpkitError(f"device '{name}': this machine has no CUDA GPU (torch {torch.__version__})")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise DpkitError(f"device '{name}': this machine has {torch.cuda.device_count()} CUDA GPU(s)")
+    elif dev.type == "mps":
+        mps = getattr(torch.backends, "mps", None)
+        if mps is None or not mps.is_available():
+            raise DpkitError(f"device '{name}': MPS is not available here")
+    elif dev.type != "cpu":
+        raise DpkitError(f"unknown device '{name}' (known: auto, cpu, cuda, cuda:N, mps)")
+    return dev
 
 
 def corrects_seam(reanchor: bool, execution: str, action_mode: str | None) -> bool:
@@ -88,6 +117,12 @@ class Policy:
     reanchor: bool = False           # correct the seam of relative actions (module docstring)
     rtc_finish: str = "none"         # the finished chunk under rtc: dpkit.policy.guidance.Guide
     seam_limit: float | None = None  # reanchor: carry what a step's limit would clip onward (at speed 1)
+
+    def to(self, device) -> "Policy":
+        """Run on ``device``; a policy kind that has no device path runs on the CPU only."""
+        if torch.device(device).type != "cpu":
+            raise DpkitError(f"a {type(self).__name__} runs on the CPU only (asked for {device})")
+        return self
 
     # ------------------------------------------------------------ to implement
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,

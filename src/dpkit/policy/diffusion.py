@@ -82,8 +82,9 @@ class DiffusionModel(nn.Module):
         """The denoising loss of one batch (actions normalised, (B, T, A))."""
         cond = self.encode(images, lowdim, train=True, generator=generator)
         b = actions.shape[0]
-        noise = torch.randn(actions.shape, generator=generator)
-        t = torch.randint(0, self.cfg.diffusion.num_train_timesteps, (b,), generator=generator)
+        # Drawn on the CPU from the step's seeded generator (the same numbers on every device).
+        noise = torch.randn(actions.shape, generator=generator).to(actions.device)
+        t = torch.randint(0, self.cfg.diffusion.num_train_timesteps, (b,), generator=generator).to(actions.device)
         xt = self.train_scheduler.add_noise(actions, noise, t)
         pred = self.unet(xt, t, cond)
         pt = self.cfg.diffusion.prediction_type
@@ -106,10 +107,14 @@ class DiffusionModel(nn.Module):
         return self._schedulers[name]
 
     def initial_noise(self, batch: int, generators: list[torch.Generator] | None) -> torch.Tensor:
+        """Standard normal (B, T, A), drawn on the CPU from the per-row generators (the same
+        numbers on every device), then moved to the model's device."""
         shape = (self.cfg.horizon, self.action_dim)
         if generators is None:
-            return torch.randn((batch, *shape))
-        return torch.stack([torch.randn(shape, generator=g) for g in generators])
+            x = torch.randn((batch, *shape))
+        else:
+            x = torch.stack([torch.randn(shape, generator=g) for g in generators])
+        return x.to(self.alphas_cumprod.device)
 
     # ------------------------------------------------------------ grid DDIM
     def grid(self, steps: int) -> list[int]:
@@ -124,8 +129,9 @@ class DiffusionModel(nn.Module):
 
     def alpha_bar(self, t) -> torch.Tensor:
         """Cumulative alpha at timestep(s) t; t = -1 is the clean end (alpha_bar = 1)."""
-        t = torch.as_tensor(t, dtype=torch.long)
-        return torch.where(t >= 0, self.alphas_cumprod[t.clamp(min=0)], torch.ones((), dtype=self.alphas_cumprod.dtype))
+        ac = self.alphas_cumprod
+        t = torch.as_tensor(t, dtype=torch.long, device=ac.device)
+        return torch.where(t >= 0, ac[t.clamp(min=0)], torch.ones((), dtype=ac.dtype, device=ac.device))
 
     def _bcast(self, a: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         return a.reshape(-1, *([1] * (x.dim() - 1))) if a.dim() else a

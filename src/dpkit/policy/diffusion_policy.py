@@ -37,7 +37,17 @@ class DiffusionPolicy(Policy):
         self.obs_keys = cfg.obs_keys
         self.image_keys = cfg.image_keys
         self.last_info: dict = {}
+        self.device = torch.device("cpu")
         self.reset()
+
+    def to(self, device) -> "DiffusionPolicy":
+        """Run the network on ``device`` (``cpu``, ``cuda[:N]``, ``mps``; see
+        :func:`dpkit.policy.base.resolve_device`); observations come in and actions go out
+        as numpy arrays on the CPU, and the seeded noise is drawn on the CPU, so the same
+        episode seeds give the same noise on every device."""
+        self.device = torch.device(device)
+        self.model.to(self.device)
+        return self
 
     # ------------------------------------------------------------ tensors
     def prepare(self, obs: dict[str, np.ndarray | torch.Tensor]) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
@@ -47,12 +57,12 @@ class DiffusionPolicy(Policy):
             if key not in obs:
                 raise DpkitError(f"observation lacks '{key}' (policy inputs: {', '.join(self.obs_keys)})")
             x = torch.from_numpy(lowdim_feature(key, obs[key], self.cfg.cube_yaw_features))
-            low.append(self.normalizer.normalize(key, x))
+            low.append(self.normalizer.normalize(key, x.to(self.device)))
         images = {}
         for key in self.cfg.image_keys:
             if key not in obs:
                 raise DpkitError(f"observation lacks image '{key}'")
-            images[key] = Normalizer.images(torch.as_tensor(np.asarray(obs[key])))
+            images[key] = Normalizer.images(torch.as_tensor(np.asarray(obs[key])).to(self.device))
         return images, torch.cat(low, dim=-1)
 
     @property
@@ -97,7 +107,7 @@ class DiffusionPolicy(Policy):
         x = self.sample(cond, steps, generators, sampler, guide=g)
         actions = self.normalizer.unnormalize(self.cfg.action_key, x)
         self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler)}
-        return actions.numpy()
+        return actions.cpu().numpy()
 
     def nfe(self, steps: int, sampler: str | None = None) -> int:
         """Network evaluations per chunk at ``steps``."""

@@ -89,11 +89,11 @@ def crop_images(x: torch.Tensor, size: int, train: bool, generator: torch.Genera
     if not train:
         top, left = (h - size) // 2, (w - size) // 2
         return x[:, :, top:top + size, left:left + size]
-    tops = torch.randint(0, h - size + 1, (n,), generator=generator)
-    lefts = torch.randint(0, w - size + 1, (n,), generator=generator)
-    rows = (tops[:, None] + torch.arange(size))                 # (N, size)
-    cols = (lefts[:, None] + torch.arange(size))
-    idx_n = torch.arange(n)[:, None, None]
+    tops = torch.randint(0, h - size + 1, (n,), generator=generator).to(x.device)   # drawn on the CPU
+    lefts = torch.randint(0, w - size + 1, (n,), generator=generator).to(x.device)
+    rows = (tops[:, None] + torch.arange(size, device=x.device))  # (N, size)
+    cols = (lefts[:, None] + torch.arange(size, device=x.device))
+    idx_n = torch.arange(n, device=x.device)[:, None, None]
     # Gather per-sample windows: (N, C, size, size).
     out = x.permute(0, 2, 3, 1)[idx_n, rows[:, :, None], cols[:, None, :]]
     return out.permute(0, 3, 1, 2).contiguous()

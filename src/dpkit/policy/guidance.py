@@ -54,6 +54,8 @@ class Guide:
         """The sample at timestep ``t`` (int or 0-d tensor) pulled toward the noised targets."""
         if self.noise is None:
             self.noise = x.detach().clone()        # the call's initial noise z
+        if self.targets.device != x.device:
+            self.targets, self.weights = self.targets.to(x.device), self.weights.to(x.device)
         a = model.alpha_bar(int(t)).to(x.dtype)
         known = a.sqrt() * self.targets + (1 - a).sqrt() * self.noise
         return x + self.weights * (known - x)

@@ -89,7 +89,7 @@ class DiffusersSampler(Sampler):
         extra = {"generator": generators} if self.name == "ddpm" and generators is not None else {}
         for t in sched.timesteps:
             x = guidance.apply(guide, model, x, t)
-            out = model.unet(x, t.expand(x.shape[0]), cond)
+            out = model.unet(x, t.to(x.device).expand(x.shape[0]), cond)
             x = sched.step(out, t, x, **extra).prev_sample
         return guidance.finish(guide, x)
 
@@ -108,7 +108,7 @@ class GridSampler(Sampler):
         for k, t in enumerate(grid):
             t_prev = grid[k + 1] if k + 1 < len(grid) else -1
             x = guidance.apply(guide, model, x, t)
-            out = unet(x, torch.full((x.shape[0],), t, dtype=torch.long), cond)
+            out = unet(x, torch.full((x.shape[0],), t, dtype=torch.long, device=x.device), cond)
             x = model.ddim_step(out, t, t_prev, x)
         return guidance.finish(guide, x)
 
@@ -146,7 +146,7 @@ class ConsistencySampler(Sampler):
         x = model.initial_noise(cond.shape[0], generators)
         x0 = None
         for k, t in enumerate(model.grid(int(steps))):
-            tt = torch.full((x.shape[0],), t, dtype=torch.long)
+            tt = torch.full((x.shape[0],), t, dtype=torch.long, device=x.device)
             if k > 0:
                 a = model.alpha_bar(t)
                 noise = model.initial_noise(cond.shape[0], generators)

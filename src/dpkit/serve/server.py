@@ -69,15 +69,19 @@ def describe(path: str | Path, policy: Policy, meta: dict, sampler: str = "") ->
 
 def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler: str = "", threads: int = 0,
           max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, announce=print,
-          stop: threading.Event | None = None) -> None:
-    """Load the checkpoint at ``ckpt`` and serve it until ``stop`` is set or Ctrl-C;
-    ``announce(line)`` is told the address once the socket is bound."""
+          stop: threading.Event | None = None, device: str = "auto") -> None:
+    """Load the checkpoint at ``ckpt`` (its network on ``device``) and serve it until ``stop``
+    is set or Ctrl-C; ``announce(line)`` is told the address once the socket is bound."""
     if threads:
         import torch
         torch.set_num_threads(int(threads))
     path = resolve(ckpt)
     meta = read_meta(path)
     policy = load_policy(path, sampler=sampler)
+    from dpkit.policy.base import resolve_device
+    dev = resolve_device(device)
+    if dev.type != "cpu":
+        policy = policy.to(dev)
     server = PolicyServer(policy, describe(path, policy, meta, sampler), host, port, max_batch, max_bytes)
     try:
         announce(f"serving {ckpt} on {server.address} (protocol {PROTOCOL})")
