@@ -807,6 +807,31 @@ def engines(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def vs_lerobot(root: Path) -> str:
+    """docs/engines.md: dpkit's engines against LeRobot 0.6.1 at the chi2023 size, one run (benchmarks/vs_lerobot.py)."""
+    d = _load(root, "vs_lerobot.json")
+    lr, dp = d["lerobot"], d["dpkit"]
+    ks = sorted({int(k[1:-3]) for k in lr if k.startswith("k") and k.endswith("_ms")}, reverse=True)
+    lines = ["| chunk at batch 1 | " + " | ".join(f"K = {k}" for k in ks) + " |", "|---|" + "---|" * len(ks)]
+    for label, row in (("dpkit, eager PyTorch", dp["eager"]), ("dpkit, exported ONNX graph", dp["onnx"]),
+                       (f"LeRobot 0.6.1 (torch {lr['torch']})", lr)):
+        lines.append(f"| {label} | " + " | ".join(f"{row[f'k{k}_ms']:.1f} ms" if f"k{k}_ms" in row else "–"
+                                                 for k in ks) + " |")
+    lines.append(f"| training at batch 64 | dpkit {dp['train_samples_per_s']:.1f} samples/s, LeRobot "
+                 f"{lr['train_samples_per_s']:.1f} |" + " |" * (len(ks) - 1))
+    r = d["ratios"]
+    goals = [("dpkit's fastest 1-step chunk ≤ 0.6 × LeRobot's 1-step", r["fastest_k1_over_lerobot_k1"] <= 0.6,
+              f"{r['fastest_k1_over_lerobot_k1']:.2f} ×"),
+             ("≥ 100 × below LeRobot's 100-step", r["lerobot_k100_over_fastest_k1"] >= 100,
+              f"{r['lerobot_k100_over_fastest_k1']:.0f} ×"),
+             ("≥ 10 × below its 10-step", r["lerobot_k10_over_fastest_k1"] >= 10, f"{r['lerobot_k10_over_fastest_k1']:.0f} ×"),
+             ("training samples/s ≥ 1.5 × LeRobot's", r["train_dpkit_over_lerobot"] >= 1.5,
+              f"{r['train_dpkit_over_lerobot']:.2f} ×")]
+    lines.append(f"\nGoals (issue 28; {d['threads']} threads, median of {d['rounds']} alternating rounds): "
+                 + "; ".join(f"{w}: **{'met' if ok else 'missed'}** ({fig})" for w, ok, fig in goals) + ".")
+    return "\n".join(lines) + "\n"
+
+
 RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "execution-horizon": ablation("execution_horizon.json"),
              "defaults-screen": ablation("defaults_screen.json"),
@@ -826,6 +851,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "claims": claims,
              "generic-toy": generic_toy,
              "engines": engines,
+             "vs-lerobot": vs_lerobot,
              "quality-correlations": quality_correlations}
 
 
