@@ -17,11 +17,11 @@ import platform
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from latency import median_time          # benchmarks/latency.py (this script's folder is on sys.path)
 
 from dpkit.config import from_dict
 from dpkit.engines.onnx import example_obs, export_onnx, load_onnx_policy
@@ -44,13 +44,7 @@ def build(name: str, obs: list[str], folder: Path) -> Path:
 
 
 def _median_ms(fn, runs: int) -> float:
-    fn()                                            # warm-up
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1000 * statistics.median(times)
+    return 1000 * median_time(fn, runs, warmup=1)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,11 +21,11 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from latency import median_time          # benchmarks/latency.py (this script's folder is on sys.path)
 
 from dpkit.config import from_dict
 from dpkit.engines.onnx import export_onnx, load_onnx_policy
@@ -37,13 +37,7 @@ HERE = Path(__file__).resolve().parent
 
 
 def _median_ms(fn, runs: int) -> float:
-    fn()
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1000 * statistics.median(times)
+    return 1000 * median_time(fn, runs, warmup=1)
 
 
 def _build(folder: Path) -> Path:

@@ -38,9 +38,7 @@ class Config:
 
 def run(cfg: Config) -> int:
     from dpkit.engines.onnx import export_onnx
-    from dpkit.policy.diffusion_policy import load_diffusion_policy
-    steps = cfg.steps or load_diffusion_policy(cfg.checkpoint, sampler=cfg.sampler).default_steps
-    facts = export_onnx(cfg.checkpoint, steps, cfg.out, sampler=cfg.sampler, check=cfg.check)
+    facts = export_onnx(cfg.checkpoint, cfg.steps, cfg.out, sampler=cfg.sampler, check=cfg.check)
     line = f"exported {cfg.checkpoint} at K = {facts['steps']} ({facts['sampler']}) to {cfg.out} " \
            f"in {facts['export_seconds']:.1f} s"
     if "parity" in facts:

@@ -137,13 +137,14 @@ def _inputs(cfg, image_keys, obs: dict) -> list[np.ndarray]:
 
 def export_onnx(checkpoint: str | Path, steps: int, out: str | Path, sampler: str = "",
                 batch: int = 2, check: bool = True) -> dict:
-    """Export ``checkpoint`` at ``steps`` into the policy directory ``out`` (written
+    """Export ``checkpoint`` at ``steps`` (0: its default) into the policy directory ``out`` (written
     atomically); returns the export's facts, with the parity against eager on ``batch``
     seeded rows when ``check``."""
     _need("onnx")
-    if int(steps) < 1:
-        raise DpkitError("--steps must be at least 1")
+    if int(steps) < 0:
+        raise DpkitError("--steps must be at least 1 (0: the policy's default)")
     policy = load_diffusion_policy(checkpoint, sampler=sampler)
+    steps = int(steps) or policy.default_steps
     graph = ChunkGraph(policy, steps).eval()
     obs = example_obs(policy, batch)
     args = [torch.from_numpy(a) for a in _inputs(policy.cfg, policy.image_keys, obs)]
