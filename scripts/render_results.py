@@ -506,6 +506,17 @@ _T54_ROWS = [("teacher-K10", "teacher", 10, "74.5"),
 _T54_GOALS = (("student-K2", 0.97), ("student-K1", 0.95))
 
 
+def _distill_cost(root: Path) -> dict[int, float]:
+    """distill_cost.json (optional): training seed -> the student's re-timed cost fraction."""
+    if not (root / "benchmarks" / "results" / "distill_cost.json").is_file():
+        return {}
+    out = {}
+    for r in _load(root, "distill_cost.json")["rows"]:
+        m = re.search(r"-seed(\d+)/?$", r["run"])
+        out[int(m.group(1)) if m else 0] = r["cost_fraction"]
+    return out
+
+
 def table_5_4(root: Path) -> str:
     """docs/results.md's Table 5.4 on the current defaults: every training seed's file
     (table-5.4-defaults-small.json, -seedN.json); each student over its own seed's teacher at
@@ -554,6 +565,11 @@ def table_5_4(root: Path) -> str:
     if costs:
         goals.append(f"the student's distillation ≤ 10 % of its teacher's training time: "
                      f"**{'met' if max(costs) <= 0.10 else 'missed'}** ({', '.join(f'{100 * c:.1f} %' for c in costs)})")
+    retimed = _distill_cost(root)
+    if retimed:
+        goals.append("the same, both re-timed in one run (`benchmarks/distill_cost.py`, the teacher's time estimated "
+                     f"from two shorter trainings of its own config): **{'met' if max(retimed.values()) <= 0.10 else 'missed'}** ("
+                     + ", ".join(f"seed {s}: {100 * c:.1f} %" for s, c in sorted(retimed.items())) + ")")
     return "\n".join(lines) + "\n\n" + f"Goals ({len(seeds)} training seed{'s' if len(seeds) > 1 else ''}): " + \
         "; ".join(goals) + ".\n"
 
@@ -792,12 +808,21 @@ def generic_toy(root: Path) -> str:
 def engines(root: Path) -> str:
     """docs/engines.md: eager vs the exported ONNX graph, chunk latency at batch 1 (benchmarks/engines.py)."""
     d = _load(root, "engines_cpu.json")
-    lines = ["| policy | parameters | K | eager (ms) | ONNX Runtime (ms) | eager / ONNX | eager U-Net forward (ms) | "
-             "max abs action diff |", "|---|---|---|---|---|---|---|---|"]
+    extra = [e for e in ("compile", "bf16") if all(f"{e}_ms" in r for r in d["rows"])]
+    label = {"compile": "torch.compile (ms)", "bf16": "eager, bf16 autocast (ms)"}
+    lines = ["| policy | parameters | K | eager (ms) | ONNX Runtime (ms) | eager / ONNX | "
+             + "".join(f"{label[e]} | " for e in extra) + "eager U-Net forward (ms) | max abs action diff, ONNX"
+             + "".join(f" / {e}" for e in extra) + " |", "|---|---|---|---|---|---|" + "---|" * len(extra) + "---|---|"]
     for r in d["rows"]:
         lines.append(f"| {r['preset']} {r['obs'].replace('+', ' + ')} | {r['parameters'] / 1e6:.2f} M | {r['steps']} | "
-                     f"{r['eager_ms']:.2f} | {r['onnx_ms']:.2f} | {r['speedup']:.2f}× | {r['eager_unet_forward_ms']:.2f} | "
-                     f"{r['parity_max_abs_diff']:.0e} |")
+                     f"{r['eager_ms']:.2f} | {r['onnx_ms']:.2f} | {r['speedup']:.2f}× | "
+                     + "".join(f"{r[f'{e}_ms']:.2f} | " for e in extra) + f"{r['eager_unet_forward_ms']:.2f} | "
+                     f"{r['parity_max_abs_diff']:.0e}" + "".join(f" / {r[f'{e}_max_abs_diff']:.0e}" for e in extra) + " |")
+    if "compile" in extra:
+        firsts = [r["compile_first_call_s"] for r in d["rows"] if r.get("compile_first_call_s") is not None]
+        if firsts:
+            lines.append(f"\ntorch.compile's first call (compiling, not timed above): "
+                         f"{min(firsts):.0f}–{max(firsts):.0f} s per policy and K.")
     tiny = next((r for r in d["rows"] if r["preset"] == "tiny" and r["steps"] == 1), None)
     if tiny:
         ok = tiny["speedup"] >= 3
