@@ -59,6 +59,63 @@ def test_eval_and_serve_refuse_a_device_this_machine_lacks(tmp_path, tiny_policy
     assert code == 2 and "unknown device" in err
 
 
+def test_train_distill_and_quickstart_refuse_a_device_this_machine_lacks(tmp_path, tiny_policy, tiny_store, capsys):
+    bad = "cuda" if not torch.cuda.is_available() else "cuda:99"
+    for argv in (["train", "--data", str(tiny_store), "--out", str(tmp_path / "t"), "--device", bad],
+                 ["distill", str(tiny_policy), "--out", str(tmp_path / "d"), "--device", bad],
+                 ["quickstart", "--out", str(tmp_path / "q"), "--device", bad]):
+        code, _, err = run_cli(argv, capsys)
+        assert code == 2 and "GPU" in err and len(err.strip().splitlines()) == 1, (argv, err)
+    assert not any((tmp_path / d).exists() for d in ("t", "d", "q"))         # refused before anything is written
+    code, _, err = run_cli(["distill", str(tiny_policy), "--out", str(tmp_path / "d"), "--device", "tpu"], capsys)
+    assert code == 2 and "unknown device" in err
+
+
+def test_train_on_cpu_asks_accelerate_for_the_cpu():
+    from dpkit.policy.train import _accelerate_options
+    assert _accelerate_options("cpu") == {"cpu": True}
+    assert _accelerate_options("auto") == {}          # one process: Accelerate's own choice
+
+
+def test_distill_on_cpu_is_the_default_student(tmp_path, tiny_policy, capsys):
+    from safetensors.torch import load_file
+    outs = []
+    for dev in ("auto", "cpu"):
+        out = tmp_path / dev
+        code, _, err = run_cli(["distill", str(tiny_policy), "--out", str(out), "--steps_per_stage", "2",
+                                "--start_steps", "4", "--progress", "false", "--device", dev], capsys)
+        assert code == 0, err
+        outs.append(load_file(str(out / "policy" / "policy.safetensors")))
+    if resolve_device("auto").type != "cpu":
+        pytest.skip("auto is a GPU here: compared in the GPU test")
+    assert outs[0].keys() == outs[1].keys() and all(torch.equal(outs[0][k], outs[1][k]) for k in outs[0])
+
+
+@cuda
+def test_distill_on_the_gpu_follows_the_cpu(tmp_path, tiny_policy, capsys):
+    import json
+    losses = {}
+    for dev in ("cpu", "cuda"):
+        out = tmp_path / dev
+        code, _, err = run_cli(["distill", str(tiny_policy), "--out", str(out), "--steps_per_stage", "3",
+                                "--start_steps", "4", "--progress", "false", "--device", dev], capsys)
+        assert code == 0, err
+        losses[dev] = json.loads((out / "policy" / "policy.json").read_text())["distillation"]["final_loss"]
+        assert load_diffusion_policy(out).device == torch.device("cpu")        # saved from the GPU, loads anywhere
+    assert abs(losses["cpu"] - losses["cuda"]) < 1e-2 * max(1.0, abs(losses["cpu"]))
+
+
+@cuda
+def test_train_on_the_gpu_writes_a_cpu_loadable_policy(tmp_path, tiny_store, capsys):
+    from conftest import SMALL_POLICY
+    code, _, err = run_cli(["train", "--data", str(tiny_store), "--out", str(tmp_path / "t"), "--device", "cuda",
+                            "--train.steps", "4", "--train.ckpt_every", "4", "--train.val_every", "4",
+                            *SMALL_POLICY], capsys)
+    assert code == 0, err
+    p = load_diffusion_policy(tmp_path / "t")
+    assert p.predict_chunk(_obs(p), steps=2, generators=_gens(3)).shape[0] == 3
+
+
 @cuda
 @pytest.mark.parametrize("sampler", ["ddim", "ddim_grid", "consistency", "ddpm", "dpmsolver"])
 def test_the_gpu_gives_the_cpu_s_chunks_on_the_same_seeded_noise(tiny_policy, sampler):
@@ -94,3 +151,73 @@ def test_eval_on_the_gpu_gives_the_cpu_s_episodes(tmp_path, tiny_policy, capsys)
     rows = {d: [json.loads(x) for x in (tmp_path / d / "p" / "episodes.jsonl").read_text().splitlines()]
             for d in ("cpu", "cuda")}
     assert [r["success"] for r in rows["cpu"]] == [r["success"] for r in rows["cuda"]]
+
+
+@pytest.mark.parametrize("precision,sampler", [("bf16", "ddim"), ("fp16", "ddim"), ("bf16", "dpmsolver"),
+                                               ("bf16", "ddpm"), ("bf16", "consistency")])
+def test_mixed_precision_chunks_stay_float32_and_near_fp32(tiny_policy, precision, sampler):
+    p = load_diffusion_policy(tiny_policy, sampler=sampler)
+    a = p.predict_chunk(_obs(p), steps=2, generators=_gens(3))
+    b = p.set_precision(precision).predict_chunk(_obs(p), steps=2, generators=_gens(3))
+    assert p.precision == precision and b.dtype == np.float32 and b.shape == a.shape
+    span = float(np.ptp(a)) or 1.0
+    assert np.isfinite(b).all() and np.abs(a - b).max() < 0.1 * span
+    assert not np.array_equal(a, b)              # it did run at the lower precision
+    assert np.array_equal(p.set_precision("fp32").predict_chunk(_obs(p), steps=2, generators=_gens(3)), a)
+
+
+def test_precision_names_are_checked_and_fp32_only_kinds_refuse(tmp_path, tiny_policy, capsys):
+    with pytest.raises(DpkitError, match="unknown precision"):
+        load_diffusion_policy(tiny_policy).set_precision("int8")
+
+    class Fixed(Policy):
+        pass
+    assert Fixed().set_precision("fp32").__class__ is Fixed
+    with pytest.raises(DpkitError, match="fp32 only"):
+        Fixed().set_precision("bf16")
+    code, _, err = run_cli(["eval", str(tiny_policy), "--out", str(tmp_path / "e"), "--precision", "fp8"], capsys)
+    assert code == 2 and "unknown precision" in err and len(err.strip().splitlines()) == 1
+
+
+def test_eval_records_its_device_and_precision(tmp_path, tiny_policy, capsys):
+    import json
+    code, _, err = run_cli(["eval", str(tiny_policy), "--out", str(tmp_path / "e"), "--episodes", "1",
+                            "--workers", "0", "--steps", "1", "--progress", "false", "--plots", "false",
+                            "--names", "p", "--precision", "bf16", "--device", "cpu"], capsys)
+    assert code == 0, err
+    s = json.loads((tmp_path / "e" / "summary.json").read_text())["policies"][0]
+    assert (s["device"], s["precision"]) == ("cpu", "bf16")
+
+
+@pytest.mark.slow
+def test_the_compile_engine_gives_eager_chunks_and_keeps_the_weight_names(tmp_path, tiny_policy):
+    eager = load_diffusion_policy(tiny_policy)
+    comp = load_diffusion_policy(tiny_policy).set_engine("compile")
+    for n in (1, 3):                     # two batch sizes: dynamic shapes, no wrong reuse
+        a = eager.predict_chunk(_obs(eager, n), steps=2, generators=_gens(n))
+        b = comp.predict_chunk(_obs(comp, n), steps=2, generators=_gens(n))
+        assert np.abs(a - b).max() < 1e-4
+    comp.save(tmp_path / "c")
+    assert set(load_diffusion_policy(tmp_path / "c").model.state_dict()) == set(eager.model.state_dict())
+    with pytest.raises(DpkitError, match="load it anew"):
+        comp.set_engine("eager")
+
+
+def test_engine_names_are_checked(tmp_path, tiny_policy, capsys):
+    class Fixed(Policy):
+        pass
+    with pytest.raises(DpkitError, match="eagerly only"):
+        Fixed().set_engine("compile")
+    code, _, err = run_cli(["eval", str(tiny_policy), "--out", str(tmp_path / "e"), "--engine", "onnx"], capsys)
+    assert code == 2 and "unknown engine" in err and "export-policy" in err
+
+
+def test_an_adaptive_policy_moves_and_casts_its_base_and_prober(tiny_policy):
+    from dpkit.adapt.adaptive import AdaptiveConfig, AdaptivePolicy
+    base, prober = load_diffusion_policy(tiny_policy), load_diffusion_policy(tiny_policy)
+    pol = AdaptivePolicy(base, AdaptiveConfig(source="confidence", base_steps=1, max_steps=3), prober=prober)
+    assert pol.to("cpu") is pol and pol.base is base and pol.prober is prober
+    pol.set_precision("bf16")
+    assert base.precision == prober.precision == "bf16"
+    alone = AdaptivePolicy(base, AdaptiveConfig(source="confidence", base_steps=1, max_steps=3))
+    assert alone.to("cpu").prober is alone.base

@@ -87,6 +87,15 @@ def test_export_writes_the_checkpoint_s_own_facts_and_refuses_what_it_cannot_do(
     with pytest.raises(DpkitError, match="supports the samplers"):
         export_onnx(tiny_policy, 2, tmp_path / "y", sampler="dpmsolver")
     assert not (tmp_path / "y").exists()
+    assert onnx.to("cpu") is onnx
+    with pytest.raises(DpkitError, match="CPU or a CUDA GPU"):
+        onnx.to("mps")
+    import onnxruntime as ort
+    if "CUDAExecutionProvider" not in ort.get_available_providers():
+        with pytest.raises(DpkitError, match="no CUDA provider"):
+            onnx.to("cuda")
+    with pytest.raises(DpkitError, match="fp32 only"):
+        onnx.set_precision("bf16")
 
 
 def test_dpkit_eval_of_the_export_gives_the_eager_episodes(tmp_path, tiny_policy, capsys):

@@ -29,6 +29,7 @@ class QuickstartConfig:
     videos: int = 1                 # episode videos of the teacher (K=10) and the student, in the report
     seed: int = 0
     workers: int = 2
+    device: str = "auto"           # training, distillation and evaluation (dpkit.policy.base.resolve_device)
     progress: bool = True
     train_overrides: dict = field(default_factory=dict)
     distill_overrides: dict = field(default_factory=dict)
@@ -36,6 +37,8 @@ class QuickstartConfig:
     def validate(self) -> None:
         if self.demos < 2 or self.train_steps < 1 or self.episodes < 1 or self.videos < 0:
             raise DpkitError("demos >= 2, train_steps >= 1, episodes >= 1 and videos >= 0 are needed")
+        from dpkit.policy.base import resolve_device
+        resolve_device(self.device)
 
 
 def quickstart(cfg: QuickstartConfig) -> dict:
@@ -69,7 +72,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     t = stage(f"train the tiny state policy ({cfg.train_steps} steps)")
     run = out / "teacher"
     tcfg = train_config(merge({"data": str(data), "out": str(run), "seed": cfg.seed, "progress": cfg.progress,
-                               "preset": "tiny", "train": {"steps": cfg.train_steps}}, cfg.train_overrides))
+                               "device": cfg.device, "preset": "tiny", "train": {"steps": cfg.train_steps}},
+                              cfg.train_overrides))
     if not (run / "policy" / "policy.json").exists() or _steps(run) < cfg.train_steps:
         if (run / "train_state").exists():
             tcfg.resume = str(run)             # an interrupted quickstart goes on where it stopped
@@ -82,7 +86,7 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     student = out / "student"
     dcfg = from_dict(DistillConfig, merge({"teacher": str(run), "out": str(student), "method": cfg.distill_method,
                                            "steps_per_stage": cfg.distill_steps_per_stage, "seed": cfg.seed,
-                                           "progress": cfg.progress, "overwrite": True}, cfg.distill_overrides))
+                                           "device": cfg.device, "progress": cfg.progress, "overwrite": True}, cfg.distill_overrides))
     if not (student / "policy" / "policy.json").exists():        # its own unfinished one is replaced
         distill(dcfg)
     times["distill_s"] = time.perf_counter() - t
@@ -92,14 +96,14 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     teacher_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [10], "out": str(ev),
                                                    "episodes": cfg.episodes, "seed": cfg.seed + 1000,
                                                    "workers": cfg.workers, "names": ["teacher-k10"],
-                                                   "videos": cfg.videos, "progress": cfg.progress}))
+                                                   "videos": cfg.videos, "progress": cfg.progress, "device": cfg.device}))
     evaluate(from_dict(EvalConfig, {"checkpoints": [str(run)], "steps": [1], "out": str(out / "eval-teacher-k1"),
                                     "episodes": cfg.episodes, "seed": cfg.seed + 1000, "workers": cfg.workers,
-                                    "names": ["teacher-k1"], "progress": cfg.progress}))
+                                    "names": ["teacher-k1"], "progress": cfg.progress, "device": cfg.device}))
     student_eval = evaluate(from_dict(EvalConfig, {"checkpoints": [str(student)], "out": str(out / "eval-student"),
                                                    "episodes": cfg.episodes, "seed": cfg.seed + 1000,
                                                    "workers": cfg.workers, "names": ["student"],
-                                                   "videos": cfg.videos, "progress": cfg.progress}))
+                                                   "videos": cfg.videos, "progress": cfg.progress, "device": cfg.device}))
     times["eval_s"] = time.perf_counter() - t
 
     rep = write_report(ReportConfig(results=[str(ev), str(out / "eval-teacher-k1"), str(out / "eval-student")],

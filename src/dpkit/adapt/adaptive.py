@@ -53,6 +53,23 @@ class AdaptivePolicy(Policy):
         self.last_info: dict = {}
         self.reset()
 
+    def to(self, device) -> "AdaptivePolicy":
+        """Its base (and prober) policy on ``device``."""
+        same = self.prober is self.base
+        self.base = self.base.to(device)
+        self.prober = self.base if same else self.prober.to(device)
+        return self
+
+    def set_precision(self, name: str) -> "AdaptivePolicy":
+        for p in {id(self.base): self.base, id(self.prober): self.prober}.values():
+            p.set_precision(name)
+        return self
+
+    def set_engine(self, name: str) -> "AdaptivePolicy":
+        for p in {id(self.base): self.base, id(self.prober): self.prober}.values():
+            p.set_engine(name)
+        return self
+
     def criticality(self, obs_batch: dict[str, np.ndarray], generators=None) -> tuple[np.ndarray, int]:
         """Per-row criticality and the network evaluations it cost."""
         if self.cfg.source == "coverage":

@@ -8,7 +8,7 @@ from dpkit.distill.run import distill
 Config = DistillConfig
 POSITIONAL = "teacher"
 USAGE = "TEACHER --out DIR [--method progressive|temperature|staged|consistency] [--config RECIPE.yaml] " \
-        "[--steps_per_stage N] [--overwrite]"
+        "[--steps_per_stage N] [--overwrite] [--device auto|cpu|cuda[:N]|mps]"
 
 
 def run(cfg: DistillConfig) -> int:

@@ -10,7 +10,7 @@ from dpkit.policy.train_config import ALIASES, TrainConfig, train_config
 Config = TrainConfig
 build = train_config          # the preset (or the resumed run's config) below the given values
 USAGE = "--data DATA.zarr --out DIR [--preset tiny|chi2023] [--obs state|rgb|seg[,wrist]] [--seed S] " \
-        "[--seeds 0,1,2] [--train.steps N] [--resume DIR | --overwrite]"
+        "[--seeds 0,1,2] [--train.steps N] [--resume DIR | --overwrite] [--device auto|cpu|cuda[:N]|mps]"
 
 
 def run(cfg: TrainConfig) -> int:

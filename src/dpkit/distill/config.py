@@ -36,6 +36,9 @@ class DistillConfig:
     weight_decay: float = 1e-6
     progress: bool = True
     threads: int = 0
+    # auto: the first CUDA GPU, else MPS, else the CPU (dpkit.policy.base.resolve_device). The
+    # noise and the timesteps are drawn on the CPU, so a seed gives the same draws on every device.
+    device: str = "auto"
     # The student's weights at the end of a stage: a moving average (warm-up as in the
     # teacher's training, decay capped here; 0: the raw weights); learning-rate schedule
     # within a stage: constant | cosine (to 0).
@@ -95,6 +98,8 @@ class DistillConfig:
         if not 0.0 <= self.ema < 1.0:
             raise DpkitError("ema must be in [0, 1)")
         check_seed(self.seed, "--seed")
+        from dpkit.policy.base import resolve_device
+        resolve_device(self.device)            # a bad name or a missing GPU fails here, in one line
         for name in ("batch_size", "stages", "eval_steps", "cd_grid", "cd_steps", "start_steps"):
             if getattr(self, name) < 1:
                 raise DpkitError(f"{name} must be positive, got {getattr(self, name)}")

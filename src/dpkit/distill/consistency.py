@@ -47,7 +47,7 @@ def consistency_distill(teacher: DiffusionModel, batches, iters: int, cfg: Disti
 
     def loss_fn(images, low, x0, g):
         n = torch.randint(0, len(grid) - 1, (x0.shape[0],), generator=g)
-        t_hi, t_lo = grid[n + 1], grid[n]
+        t_hi, t_lo = grid[n + 1].to(x0.device), grid[n].to(x0.device)
         z_hi, _ = noised(student, x0, t_hi, g)
         with torch.no_grad():
             cond_t = current.encode(images, low)

@@ -46,7 +46,7 @@ def frozen_copy(model: DiffusionModel) -> DiffusionModel:
 
 
 def noised(model: DiffusionModel, x0: torch.Tensor, t: torch.Tensor, generator) -> tuple[torch.Tensor, torch.Tensor]:
-    noise = torch.randn(x0.shape, generator=generator)
+    noise = torch.randn(x0.shape, generator=generator).to(x0.device)   # drawn on the CPU: the same on every device
     a = model._bcast(model.alpha_bar(t), x0)
     return a.sqrt() * x0 + (1 - a).sqrt() * noise, noise
 

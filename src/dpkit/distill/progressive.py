@@ -152,7 +152,7 @@ def make_student(teacher: DiffusionModel, prediction_type: str, final_tanh: bool
     cfg.unet.final_tanh = final_tanh and prediction_type == "sample"
     student = DiffusionModel(cfg, teacher.encoder.lowdim_dim, teacher.action_dim)
     student.load_state_dict(teacher.state_dict())
-    return student
+    return student.to(next(teacher.parameters()).device)
 
 
 def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: DistillConfig,
@@ -170,10 +170,11 @@ def progressive(teacher: DiffusionModel, batches, iters_per_stage: int, cfg: Dis
                          f"{student.cfg.diffusion.num_train_timesteps} training timesteps")
     for s, (m, n) in enumerate(zip(steps, steps[1:])):
         grid_t, path = stage_paths(student, n, m)
+        path = path.to(next(student.parameters()).device)
 
         def loss_fn(images, low, x0, g, current=current, grid_t=grid_t, path=path):
             k = torch.randint(0, len(grid_t), (x0.shape[0],), generator=g)
-            t = grid_t[k]
+            t, k = grid_t[k].to(x0.device), k.to(x0.device)
             z, noise = noised(student, x0, t, g)
             with torch.no_grad():
                 cond_t = current.encode(images, low)

@@ -21,6 +21,7 @@ from dpkit.distill.core import store_batches
 from dpkit.distill.progressive import progressive, step_chain
 from dpkit.distill.temperature import temperature_distill, temperature_schedule
 from dpkit.outputs import prepare_output
+from dpkit.policy.base import resolve_device
 from dpkit.policy.checkpoint import git_commit, nonfinite_key, resolve
 from dpkit.policy.dataset import PolicyData
 from dpkit.policy.diffusion_policy import DiffusionPolicy, load_diffusion_policy
@@ -60,6 +61,16 @@ def distill_model(teacher: DiffusionPolicy, batches, per_epoch: int, cfg: Distil
     return student, records
 
 
+def on_device(batches, device: torch.device):
+    """The batch function ``batches`` with its tensors moved to ``device`` (they are built
+    on the CPU, from the store)."""
+    def moved(step: int, generator: torch.Generator):
+        images, low, actions = batches(step, generator)
+        return ({k: v.to(device, non_blocking=True) for k, v in images.items()},
+                low.to(device, non_blocking=True), actions.to(device, non_blocking=True))
+    return moved
+
+
 def check_finite(model: torch.nn.Module, what: str) -> None:
     """Refuse to save a model whose weights hold NaN or inf (a diverged run)."""
     key = nonfinite_key(model.state_dict())
@@ -81,9 +92,13 @@ def distill(cfg: DistillConfig) -> dict:
     store = EpisodeStore.open(data_path)
     data = PolicyData(store, teacher.cfg, val_fraction=0.0, seed=cfg.seed)
     batches, per_epoch = store_batches(data, teacher.normalizer, cfg.batch_size, cfg.seed)
+    device = resolve_device(cfg.device)
+    if device.type != "cpu":
+        teacher.to(device)
+        batches = on_device(batches, device)
     torch.manual_seed(cfg.seed)
     print(f"distilling {resolve(cfg.teacher)} ({teacher.parameters:,} parameters) by '{cfg.method}' "
-          f"on {data_path}", flush=True)
+          f"on {data_path}, on {device}", flush=True)
     out = prepare_output(cfg.out, "distill", cfg.overwrite, inputs=[cfg.teacher, data_path])
     t0 = time.perf_counter()
     history: list[dict] = []

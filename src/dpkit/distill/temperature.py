@@ -51,7 +51,7 @@ def temperature_distill(teacher: DiffusionModel, batches, stages: list[StageConf
         tau = stage.temperature
 
         def loss_fn(images, low, x0, g, current=current, grid=grid, tau=tau):
-            t = grid[torch.randint(0, len(grid), (x0.shape[0],), generator=g)]
+            t = grid[torch.randint(0, len(grid), (x0.shape[0],), generator=g)].to(x0.device)
             z, noise = noised(student, x0, t, g)
             with torch.no_grad():
                 eps_t = current.to_eps(current.unet(z, t, current.encode(images, low)), z, t)

@@ -236,10 +236,26 @@ class OnnxPolicy(Policy):
         avail = ort.get_available_providers()
         use = [p for p in (providers or ["CPUExecutionProvider"]) if p in avail] or ["CPUExecutionProvider"]
         src = graph if isinstance(graph, bytes) else str(Path(graph) / GRAPH)
+        self._src, self._opts = src, opts
         self.session = ort.InferenceSession(src, opts, providers=use)
         self.names = [i.name for i in self.session.get_inputs()]
         self.last_info: dict = {}
         self.reset()
+
+    def to(self, device) -> "OnnxPolicy":
+        """``cuda[:N]``: ONNX Runtime's CUDA provider (the ``onnxruntime-gpu`` build), the CPU
+        provider behind it for what it lacks; ``cpu``: as loaded."""
+        import onnxruntime as ort
+        dev = torch.device(device)
+        if dev.type == "cpu":
+            return self
+        if dev.type != "cuda":
+            raise DpkitError(f"an exported policy runs on the CPU or a CUDA GPU (ONNX Runtime), not on {device}")
+        if "CUDAExecutionProvider" not in ort.get_available_providers():
+            raise DpkitError(f"this onnxruntime {ort.__version__} has no CUDA provider (pip install onnxruntime-gpu)")
+        self.session = ort.InferenceSession(self._src, self._opts, providers=[
+            ("CUDAExecutionProvider", {"device_id": dev.index or 0}), "CPUExecutionProvider"])
+        return self
 
     def nfe(self, steps: int | None = None) -> int:
         return self.default_steps

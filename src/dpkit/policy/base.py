@@ -53,6 +53,38 @@ from dpkit.config import DpkitError
 EXECUTIONS = ("sync", "async", "rtc")
 
 
+PRECISIONS = ("fp32", "bf16", "fp16")
+
+
+def check_precision(name: str) -> str:
+    """A precision name (fp32 | bf16 | fp16), or a one-line error."""
+    name = str(name or "fp32").strip().lower()
+    if name not in PRECISIONS:
+        raise DpkitError(f"unknown precision '{name}' (known: {', '.join(PRECISIONS)})")
+    return name
+
+
+ENGINES = ("eager", "compile")
+
+
+def check_engine(name: str) -> str:
+    """An engine name (eager | compile), or a one-line error."""
+    name = str(name or "eager").strip().lower()
+    if name not in ENGINES:
+        raise DpkitError(f"unknown engine '{name}' (known: {', '.join(ENGINES)}; an exported ONNX graph: "
+                         f"dpkit export-policy, then evaluate its folder)")
+    return name
+
+
+def autocast(device: torch.device, precision: str):
+    """The context the network's pass runs in: nothing at fp32, else ``torch.autocast`` on
+    the device's type at bfloat16 or float16 (the sampler's arithmetic stays float32)."""
+    import contextlib
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16 if precision == "bf16" else torch.float16)
+
+
 def resolve_device(name: str = "auto") -> torch.device:
     """``auto``: the first CUDA GPU, else Apple's MPS, else the CPU; ``cpu``, ``cuda``,
     ``cuda:N`` or ``mps`` as asked, with a one-line error where this machine has none."""
@@ -122,6 +154,24 @@ class Policy:
         """Run on ``device``; a policy kind that has no device path runs on the CPU only."""
         if torch.device(device).type != "cpu":
             raise DpkitError(f"a {type(self).__name__} runs on the CPU only (asked for {device})")
+        return self
+
+    precision = "fp32"
+    engine = "eager"
+
+    def set_engine(self, name: str) -> "Policy":
+        """Run the network through ``name`` (eager | compile); a policy kind without a
+        compiled path runs eagerly only (an exported graph is its own kind: ``dpkit
+        export-policy``)."""
+        if check_engine(name) != "eager":
+            raise DpkitError(f"a {type(self).__name__} runs eagerly only (asked for engine {name})")
+        return self
+
+    def set_precision(self, name: str) -> "Policy":
+        """Run the network at ``name`` (fp32 | bf16 | fp16); a policy kind without a
+        mixed-precision path runs at fp32 only."""
+        if check_precision(name) != "fp32":
+            raise DpkitError(f"a {type(self).__name__} runs at fp32 only (asked for {name})")
         return self
 
     # ------------------------------------------------------------ to implement

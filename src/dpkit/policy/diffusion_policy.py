@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from dpkit.config import DpkitError, from_dict, to_dict
-from dpkit.policy.base import Policy
+from dpkit.policy.base import Policy, autocast, check_engine, check_precision
 from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, resolve, save_policy, weights_crc
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
@@ -14,6 +14,16 @@ from dpkit.policy.features import lowdim_feature
 from dpkit.policy.guidance import Guide
 from dpkit.policy.normalizer import Normalizer
 from dpkit.policy.samplers import get_sampler
+
+
+def _autocast_forward(forward, device, precision: str):
+    """``forward`` under ``torch.autocast`` on ``device()`` at ``precision``, its tensor
+    output cast back to float32."""
+    def wrapped(*args, **kwargs):
+        with autocast(device(), precision):
+            out = forward(*args, **kwargs)
+        return out.float() if torch.is_tensor(out) else out
+    return wrapped
 
 
 class DiffusionPolicy(Policy):
@@ -47,6 +57,30 @@ class DiffusionPolicy(Policy):
         episode seeds give the same noise on every device."""
         self.device = torch.device(device)
         self.model.to(self.device)
+        return self
+
+    def set_engine(self, name: str) -> "DiffusionPolicy":
+        """``compile``: the encoder and the U-Net through ``torch.compile`` (in place, so the
+        weights keep their names; the first calls of each batch size compile, later ones
+        run the compiled graph); ``eager``: as they are."""
+        name = check_engine(name)
+        if name == "compile" and self.engine != "compile":
+            self.model.unet.compile(dynamic=True)
+            self.model.encoder.compile(dynamic=True)
+        elif name == "eager" and self.engine == "compile":
+            raise DpkitError("a compiled policy cannot be made eager again: load it anew")
+        self.engine = name
+        return self
+
+    def set_precision(self, name: str) -> "DiffusionPolicy":
+        """The encoder's and the U-Net's forward passes under ``torch.autocast`` at bf16 or
+        fp16, their outputs cast back to float32 (fp32: as they are): the weights, the
+        sampler's arithmetic and its noise stay float32, whichever sampler runs."""
+        self.precision = check_precision(name)
+        for module in (self.model.encoder, self.model.unet):
+            module.__dict__.pop("forward", None)             # the class's own forward again
+            if self.precision != "fp32":
+                module.forward = _autocast_forward(module.forward, lambda: self.device, self.precision)
         return self
 
     # ------------------------------------------------------------ tensors
@@ -124,7 +158,7 @@ class DiffusionPolicy(Policy):
         meta.update({"kind": "diffusion", "policy_config": to_dict(self.cfg),
                      "lowdim_dim": self.model.encoder.lowdim_dim, "action_dim": self.action_dim,
                      "normalizer": self.normalizer.stats, "parameters": self.parameters})
-        return save_policy(path, self.model.state_dict(), meta)
+        return save_policy(path, {k: v.detach().cpu() for k, v in self.model.state_dict().items()}, meta)
 
     @classmethod
     def build(cls, cfg: PolicyConfig, lowdim_dim: int, action_dim: int, normalizer: Normalizer,

@@ -69,13 +69,28 @@ def _optimizer_from_tensors(opt, tensors: dict[str, torch.Tensor], meta: dict) -
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
 
 
-def _accelerate_options() -> dict:
+def _accelerate_options(device: str = "auto") -> dict:
     """Several processes and no GPU (``torchrun --nproc_per_node 2 -m dpkit train ...``):
     Accelerate makes them one gloo group only when told ``cpu=True`` -- otherwise every
-    process would train alone, each on its share of the batch, all writing --out."""
+    process would train alone, each on its share of the batch, all writing --out.
+    ``device`` cpu keeps a GPU machine's training on the CPU; cuda:N picks the GPU of a
+    single process (several processes get theirs from Accelerate, one each)."""
     import os
+
+    from accelerate.state import PartialState
     world = int(os.environ.get("WORLD_SIZE") or 1)
-    return {"cpu": True} if world > 1 and not torch.cuda.is_available() else {}
+    name = str(device or "auto").strip().lower()
+    options = {"cpu": True} if name == "cpu" or (world > 1 and not torch.cuda.is_available()) else {}
+    if PartialState._shared_state:          # Accelerate keeps one state per process: it cannot move
+        have = PartialState().device
+        if (name == "cpu" and have.type != "cpu") or (name not in ("auto", "cpu") and have.type == "cpu"):
+            raise DpkitError(f"--device {name}: this process already trains on {have} (Accelerate keeps one "
+                             f"device per process); run the training in a new process")
+        return options
+    if name.startswith("cuda:") and world == 1:
+        from dpkit.policy.base import resolve_device
+        torch.cuda.set_device(resolve_device(name))
+    return options
 
 
 class Trainer:
@@ -88,7 +103,7 @@ class Trainer:
         loop = cfg.train
         if loop.threads:
             torch.set_num_threads(loop.threads)
-        self.accelerator = Accelerator(**_accelerate_options())
+        self.accelerator = Accelerator(**_accelerate_options(cfg.device))
         world = self.accelerator.num_processes
         if loop.batch_size % world:            # unequal shares would weigh the windows unequally
             raise DpkitError(f"train.batch_size {loop.batch_size} is not a multiple of the {world} processes")
@@ -301,7 +316,7 @@ def train(cfg: TrainConfig) -> dict:
     if not cfg.resume:
         # A new run: an existing --out is refused (or, with --overwrite, replaced if it is an
         # earlier dpkit training); every process checks before the main one changes anything.
-        state = PartialState(**_accelerate_options())
+        state = PartialState(**_accelerate_options(cfg.device))
         check_output(cfg.out, "train", cfg.overwrite, inputs=[cfg.data])
         state.wait_for_everyone()
         if state.is_main_process:
@@ -332,7 +347,7 @@ def train_seeds(cfg: TrainConfig) -> dict:
     from accelerate import PartialState
 
     out = Path(cfg.out)
-    main = PartialState(**_accelerate_options()).is_main_process    # several processes: each runs every seed
+    main = PartialState(**_accelerate_options(cfg.device)).is_main_process    # several processes: each runs every seed
     if main:
         out.mkdir(parents=True, exist_ok=True)
         save_config(cfg, out / "train_config.yaml")

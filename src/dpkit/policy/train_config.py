@@ -80,6 +80,9 @@ class TrainConfig:
     resume: str = ""
     overwrite: bool = False           # replace an earlier training in --out (only one dpkit wrote); else --resume
     progress: bool = True
+    # auto: Accelerate's choice (a GPU where there is one, one per process under accelerate
+    # launch / torchrun); cpu; cuda or cuda:N (one process); mps
+    device: str = "auto"
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     train: LoopConfig = field(default_factory=LoopConfig)
 
@@ -93,6 +96,8 @@ class TrainConfig:
         self.policy.validate()
         self.train.validate()
         check_seed(self.seed, "--seed")
+        from dpkit.policy.base import resolve_device
+        resolve_device(self.device)            # a bad name or a missing GPU fails here, in one line
         if len(set(self.seeds)) != len(self.seeds) or any(not 0 <= s < 2**63 for s in self.seeds):
             raise DpkitError(f"--seeds must be distinct non-negative integers, got {list(self.seeds)}")
 
