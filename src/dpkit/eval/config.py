@@ -59,6 +59,17 @@ class EvalConfig:
     # where each worker's network runs: auto (a CUDA GPU, else MPS, else the CPU) | cpu | cuda[:N] | mps;
     # the seeded noise is drawn on the CPU, so episodes differ across devices only by float rounding
     device: str = "auto"
+    # on: the workers run only their envs and send their observations to one copy of the policy
+    # in this process (a policy server on a local port, docs/policy-server.md) that answers the
+    # workers' waiting calls in one batched call, waiting up to gather_ms for them; auto: on
+    # when the network runs on a GPU and there are workers (the envs on the CPU cores, the
+    # network on the GPU); off: each worker its own copy
+    shared_policy: str = "auto"
+    gather_ms: float = 2.0
+    # the network's passes: fp32 | bf16 | fp16 (torch.autocast on the device; its effect on
+    # success in docs/engines.md, measured, not assumed)
+    precision: str = "fp32"
+    engine: str = "eager"           # eager | compile (torch.compile; docs/engines.md)
     action_steps: int = 0           # executed actions per chunk; 0: the policy's own (8)
     # how a chunk meets the clock: sync (hold while thinking) | async (keep moving, skip stale
     # actions) | rtc (async, the next chunk inpainted on the committed actions): docs/realtime.md
@@ -116,6 +127,15 @@ class EvalConfig:
             raise DpkitError("steps must be positive")
         from dpkit.policy.base import EXECUTIONS, resolve_device
         resolve_device(self.device)            # a bad name or a missing GPU fails here, in one line
+        from dpkit.policy.base import check_engine, check_precision
+        self.precision = check_precision(self.precision)
+        self.engine = check_engine(self.engine)
+        if self.shared_policy not in ("auto", "on", "off"):
+            raise DpkitError(f"shared_policy must be auto, on or off, got '{self.shared_policy}'")
+        if self.shared_policy == "on" and self.execution == "rtc":
+            raise DpkitError("--shared_policy on cannot run --execution rtc: a served policy takes no guidance")
+        if not 0 <= self.gather_ms <= 1000:
+            raise DpkitError(f"gather_ms must be in 0..1000, got {self.gather_ms}")
         from dpkit.policy.guidance import Guide
         if self.execution not in EXECUTIONS:
             raise DpkitError(f"unknown execution '{self.execution}' (known: {', '.join(EXECUTIONS)})")

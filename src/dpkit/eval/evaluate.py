@@ -34,7 +34,8 @@ __all__ = ["EvalConfig", "evaluate"]
 # What decides the episodes (and how they are run): a resumed evaluation must match on all.
 _SAME_EPISODES = {"episodes": None, "seed": None, "group": None, "vary": [], "variant": "checkpoint",
                   "env_overrides": {}, "sampler": "", "execution": "sync",
-                  "reanchor": True, "seam_spread": False, "rtc_finish": "none"}
+                  "reanchor": True, "seam_spread": False, "rtc_finish": "none", "precision": "fp32",
+                  "engine": "eager"}
 
 
 def _moot(v: dict) -> set[str]:
@@ -129,8 +130,9 @@ def evaluate(cfg: EvalConfig) -> dict:
             bar.set_postfix(success=f"{succ}/{len(records)}")
 
         t0 = time.perf_counter()
+        shared: dict = {}
         try:
-            bench = run_groups(entry, env_cfg, todo, cfg, on_result) if todo else {}
+            bench = run_groups(entry, env_cfg, todo, cfg, on_result, shared) if todo else {}
         finally:
             log.close()
             bar.close()
@@ -144,6 +146,8 @@ def evaluate(cfg: EvalConfig) -> dict:
         ordered = [records[i] for i in sorted(records)]
         summary = summarize(entry, ordered, bench, elapsed, env_cfg, cfg)
         summary["checkpoint_fingerprint"] = fp
+        if shared:              # the workers' calls answered by one policy (shared_policy)
+            summary["shared_policy"] = shared
         summaries.append(summary)
         (pdir / "summary.json").write_text(json_text(summary))
         write_summary(summary_path, cfg, summaries)

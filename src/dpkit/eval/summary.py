@@ -12,7 +12,7 @@ from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, Entry
 from dpkit.eval.failures import failure_modes
 from dpkit.eval.seeds import seed_groups
-from dpkit.policy.base import corrects_seam
+from dpkit.policy.base import corrects_seam, resolve_device
 from dpkit.policy.checkpoint import sampling_of, size_mb
 from dpkit.provenance import versions
 from dpkit.stats import latency_summary, wilson_interval
@@ -52,6 +52,9 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
     return {
         "name": entry.name, "checkpoint": entry.checkpoint, "kind": meta.get("kind", "diffusion"),
         "steps": entry.steps or default_steps, "sampler": cfg.sampler or sampler,
+        # where the network ran: this evaluation's choice for a checkpoint, the server's for a served one
+        **({"device": None, "precision": None, "engine": None} if entry.served else
+           {"device": str(resolve_device(cfg.device)), "precision": cfg.precision, "engine": cfg.engine}),
         "episodes": n, "successes": succ, "success_rate": succ / n if n else float("nan"),
         "ci95": [lo, hi], "crashed": sum(1 for r in records if r.get("crashed")),
         "latency_ms": latency_summary(np.asarray(lat) / 1000.0),

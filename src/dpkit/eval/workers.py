@@ -23,9 +23,17 @@ from dpkit.stats import latency_summary
 CRASH_MARKER = "crash-injected"     # in OUT: EvalConfig.crash_episode's worker has exited once
 
 
-def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, device="cpu"):
-    """The policy of an entry: a checkpoint (its network on ``device``), or a policy server's
-    ``tcp://HOST:PORT`` (the server chooses its device)."""
+def _runtime(cfg: EvalConfig, shared: bool = False) -> dict:
+    """Where and how a worker's network runs; a worker of a shared policy holds none."""
+    if shared:
+        return {"device": "cpu", "precision": "fp32", "engine": "eager"}
+    return {"device": cfg.device, "precision": cfg.precision, "engine": cfg.engine}
+
+
+def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, runtime: dict | None = None):
+    """The policy of an entry: a checkpoint (its network on ``runtime``'s device, precision
+    and engine), or a policy server's ``tcp://HOST:PORT`` (the server chooses those)."""
+    runtime = {"device": "cpu", "precision": "fp32", "engine": "eager", **(runtime or {})}
     if str(ckpt).startswith("tcp://"):
         from dpkit.serve.remote import RemotePolicy
         policy = RemotePolicy(ckpt, timeout_s=remote_timeout_s)
@@ -33,21 +41,31 @@ def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, device="cpu"):
         from dpkit.factory import load_policy
         from dpkit.policy.base import resolve_device
         policy = load_policy(ckpt, sampler=sampler)
-        dev = resolve_device(device)
+        dev = resolve_device(runtime["device"])
         if dev.type != "cpu":
-            policy = policy.to(dev)
+            try:
+                policy = policy.to(dev)
+            except DpkitError:
+                if runtime["device"] != "auto":
+                    raise
+                # auto: the best this policy can use -- a kind without this device's path
+                # (an exported graph without ONNX Runtime's CUDA provider) stays on the CPU
+        if runtime["precision"] != "fp32":
+            policy = policy.set_precision(runtime["precision"])
+        if runtime["engine"] != "eager":
+            policy = policy.set_engine(runtime["engine"])
     if action_steps:
         policy.n_action_steps = int(action_steps)
     return policy
 
 
 def _worker_main(wid, ckpt, steps, env_dict, group_size, threads, crash_hook, action_steps, sampler,
-                 remote_timeout_s, device, tasks, results, bench):
+                 remote_timeout_s, runtime, tasks, results, bench):
     try:
         import torch
         torch.set_num_threads(max(1, threads))
         from dpkit.eval.gym_rollout import make_envs
-        policy = _load(ckpt, action_steps, sampler, remote_timeout_s, device)
+        policy = _load(ckpt, action_steps, sampler, remote_timeout_s, runtime)
         envs, run_group = make_envs(env_dict, group_size)
         if bench:
             results.put(("bench", wid, None, _batch1_latency(policy, envs[0], steps)))
@@ -95,9 +113,9 @@ def _batch1_latency(policy, env, steps, n: int = 20) -> dict:
 
 
 class _Worker:
-    def __init__(self, ctx, wid, args, results):
+    def __init__(self, ctx, wid, args, results, bench: bool):
         self.tasks = ctx.Queue()
-        self.proc = ctx.Process(target=_worker_main, args=(wid, *args, self.tasks, results, wid == 0),
+        self.proc = ctx.Process(target=_worker_main, args=(wid, *args, self.tasks, results, bench),
                                 daemon=True)
         self.proc.start()
         self.group: int | None = None
@@ -127,7 +145,7 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     import torch
     torch.set_num_threads(max(1, cfg.threads))
     from dpkit.eval.gym_rollout import make_envs
-    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s, cfg.device)
+    policy = _load(entry.checkpoint, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s, _runtime(cfg))
     envs, run_group = make_envs(to_dict(env_cfg), cfg.group)
     bench = _batch1_latency(policy, envs[0], entry.steps)
     spec = video_spec(cfg, entry, env_cfg)
@@ -143,10 +161,95 @@ def _run_in_process(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[in
     return bench
 
 
+def shares_policy(cfg: EvalConfig, entry: Entry, workers_n: int, env_cfg=None) -> bool:
+    """Whether the workers of ``entry`` send their calls to one shared policy (``shared_policy``).
+    ``auto``: where the network runs on a GPU, unless a served policy would change the episodes:
+    rtc steers the network (a served policy takes no guidance) and a measured latency would
+    include the socket's round trip and the wait for the other workers' calls."""
+    if workers_n == 0 or str(entry.checkpoint).startswith("tcp://") or cfg.shared_policy == "off":
+        return False
+    if cfg.shared_policy == "on":
+        return True
+    if cfg.execution == "rtc" or getattr(env_cfg, "latency", "none") == "measured":
+        return False
+    from dpkit.policy.base import resolve_device
+    return resolve_device(cfg.device).type != "cpu"
+
+
+def _first_line(exc: BaseException | None) -> str:
+    text = str(exc or "").strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}" if exc is not None else "unknown reason"
+
+
+class SharedPolicy:
+    """An entry's policy served in this process on a free local port, its waiting calls
+    (one per worker at most) answered together: ``address`` is what the workers load."""
+
+    def __init__(self, entry: Entry, cfg: EvalConfig, workers_n: int, env_dict: dict):
+        import threading
+
+        import torch
+
+        from dpkit.serve.server import serve
+        self._threads = torch.get_num_threads()        # this process's own, restored in close()
+        torch.set_num_threads(max(1, cfg.threads))
+        self.stop, ready, self.server = threading.Event(), threading.Event(), None
+        self.error: BaseException | None = None
+
+        def run():
+            try:
+                serve(entry.checkpoint, port=0, sampler=cfg.sampler, announce=lambda line: None, stop=self.stop,
+                      device=cfg.device, precision=cfg.precision, engine=cfg.engine, gather=workers_n,
+                      gather_ms=cfg.gather_ms,
+                      ready=lambda s: (setattr(self, "server", s), ready.set()))
+            except BaseException as exc:  # noqa: BLE001 - reported to the evaluation: check()
+                self.error = exc
+            finally:
+                ready.set()
+
+        self.thread = threading.Thread(target=run, name="dpkit-shared-policy", daemon=True)
+        self.thread.start()
+        ready.wait()
+        if self.server is None:
+            raise DpkitError(f"the shared policy did not start: {_first_line(self.error)}")
+        self.address = self.server.address
+        # The policy's own batch-1 latency (not the socket's), before any worker calls: also the
+        # warm-up of a compiled policy, whose first calls compile (longer than a client waits).
+        from dpkit.eval.gym_rollout import make_envs
+        try:
+            envs, _ = make_envs(env_dict, 1)
+            try:
+                self.bench = _batch1_latency(self.server.policy, envs[0], entry.steps)
+            finally:
+                for e in envs:
+                    e.close()
+        except BaseException:
+            self.close()
+            raise
+
+    def check(self) -> None:
+        """A one-line error if the server's thread has ended (the workers' calls would time out)."""
+        if not self.thread.is_alive() and not self.stop.is_set():
+            raise DpkitError(f"the shared policy stopped: {_first_line(self.error)}")
+
+    def stats(self) -> dict:
+        s = self.server
+        rows = s.gathered_rows
+        return {"requests": s.requests, "calls": s.calls, "gathered_calls": len(rows),
+                "mean_gathered_rows": (sum(rows) / len(rows)) if rows else 0.0}
+
+    def close(self) -> None:
+        import torch
+        self.stop.set()
+        self.thread.join(timeout=10)
+        torch.set_num_threads(self._threads)
+
+
 def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, list]], cfg: EvalConfig,
-               on_result) -> dict:
+               on_result, shared_stats: dict | None = None) -> dict:
     """Run groups on worker processes; ``on_result(result)`` for every episode. Returns
-    the batch-1 latency (``latency_summary``) measured by the first worker."""
+    the batch-1 latency (``latency_summary``) measured by the first worker. With a shared
+    policy (:func:`shares_policy`) its server's counts go into ``shared_stats``."""
     bench = {}
     workers_n = max(1, min(cfg.workers, len(groups))) if cfg.workers else 0
     if workers_n == 0:
@@ -155,9 +258,29 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
     results = ctx.Queue()
     crash_hook = (int(cfg.crash_episode), str(Path(cfg.out) / CRASH_MARKER))    # fault injection (tests)
     spec = video_spec(cfg, entry, env_cfg)
-    args = (entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group, max(1, cfg.threads), crash_hook,
-            cfg.action_steps, cfg.sampler, cfg.remote_timeout_s, cfg.device)
-    workers = {w: _Worker(ctx, w, args, results) for w in range(workers_n)}
+    shared, workers = None, {}
+    try:
+        if shares_policy(cfg, entry, workers_n, env_cfg):
+            shared = SharedPolicy(entry, cfg, workers_n, to_dict(env_cfg))
+            bench = shared.bench
+        args = (shared.address if shared else entry.checkpoint, entry.steps, to_dict(env_cfg), cfg.group,
+                max(1, cfg.threads), crash_hook, cfg.action_steps, cfg.sampler, cfg.remote_timeout_s,
+                _runtime(cfg, shared is not None))
+        workers = {w: _Worker(ctx, w, args, results, w == 0 and shared is None) for w in range(workers_n)}
+        return _supervise(workers, ctx, args, results, groups, cfg, spec, on_result, bench, shared)
+    finally:
+        _stop(workers.values())
+        if shared is not None:
+            if shared_stats is not None:
+                shared_stats.update(shared.stats())
+            shared.close()
+
+
+def _supervise(workers: dict, ctx, args, results, groups, cfg: EvalConfig, spec, on_result, bench: dict,
+               shared: SharedPolicy | None) -> dict:
+    """Hand out the groups, collect the episodes, replace crashed workers (in ``workers``, which
+    the caller stops); the batch-1 latency."""
+    workers_n = len(workers)
     pending = list(groups)
     episodes_of = dict(groups)
     seen: dict[int, set] = {gid: set() for gid, _ in groups}
@@ -192,35 +315,34 @@ def run_groups(entry: Entry, env_cfg: PushCubeConfig, groups: list[tuple[int, li
             if wid in workers:
                 assign(workers[wid])
 
-    try:
-        while len(done_groups) < len(groups):
-            try:
-                handle(results.get(timeout=0.5))
-            except queue.Empty:
-                pass
-            for wid_, w in list(workers.items()):
-                if w.proc.is_alive() or w.proc.exitcode == 0:
-                    continue
-                # A crashed worker: take in what it sent before dying, mark the rest of its
-                # group as crashed, replace it.
-                while True:
-                    try:
-                        handle(results.get(timeout=0.2))
-                    except queue.Empty:
-                        break
-                crashes += 1
-                if crashes > 3 * max(1, len(groups)):
-                    raise DpkitError("evaluation workers keep crashing; giving up")
-                if w.group is not None and w.group not in done_groups:
-                    for idx, seed in episodes_of[w.group]:
-                        if idx not in seen[w.group]:
-                            on_result(crashed_result(idx, seed))
-                    done_groups.add(w.group)
-                del workers[wid_]
-                workers[next_id] = _Worker(ctx, next_id, args, results)
-                next_id += 1
-    finally:
-        _stop(workers.values())
+    while len(done_groups) < len(groups):
+        try:
+            handle(results.get(timeout=0.5))
+        except queue.Empty:
+            pass
+        if shared is not None:
+            shared.check()
+        for wid_, w in list(workers.items()):
+            if w.proc.is_alive() or w.proc.exitcode == 0:
+                continue
+            # A crashed worker: take in what it sent before dying, mark the rest of its
+            # group as crashed, replace it.
+            while True:
+                try:
+                    handle(results.get(timeout=0.2))
+                except queue.Empty:
+                    break
+            crashes += 1
+            if crashes > 3 * max(1, len(groups)):
+                raise DpkitError("evaluation workers keep crashing; giving up")
+            if w.group is not None and w.group not in done_groups:
+                for idx, seed in episodes_of[w.group]:
+                    if idx not in seen[w.group]:
+                        on_result(crashed_result(idx, seed))
+                done_groups.add(w.group)
+            del workers[wid_]
+            workers[next_id] = _Worker(ctx, next_id, args, results, False)
+            next_id += 1
     return bench
 
 

@@ -21,7 +21,9 @@ and a description: :func:`description` builds one (what the hello reply tells th
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 
 import numpy as np
 
@@ -53,18 +55,29 @@ def description(policy, meta: dict, obs_shapes: dict | None = None, name: str = 
 
 class PolicyServer:
     """A policy on a ROUTER socket at ``tcp://host:port`` (port 0: a free one, see
-    ``address``). ``serve_forever`` answers requests until ``stop`` is set (or Ctrl-C)."""
+    ``address``). ``serve_forever`` answers requests until ``stop`` is set (or Ctrl-C).
+
+    ``gather`` > 1 answers up to that many waiting predict requests with one policy call:
+    requests of the same steps and observation shapes are stacked along the batch (each
+    row keeps its own noise, so a row's actions are the ones it would get alone, up to the
+    float rounding of a larger batch) -- several clients (e.g. the env workers of one
+    evaluation) then share one network, on a GPU one batched call instead of many small
+    ones. ``gather_ms`` waits up to that long after the first request for the others."""
 
     def __init__(self, policy, description: dict, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES):
+                 max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, gather: int = 1, gather_ms: float = 0.0):
         import zmq
         self.policy = policy
         self.description = description
         self.max_batch = int(max_batch)
         self.max_bytes = int(max_bytes)
+        self.gather = max(1, int(gather))
+        self.gather_ms = max(0.0, float(gather_ms))
         self.state_bytes = rng_state_bytes()
         self.requests = 0
         self.errors = 0
+        self.calls = 0                  # predict_chunk calls: fewer than predict requests where gathered
+        self.gathered_rows: list[int] = []      # rows of each gathered (several-request) call
         self._ctx = zmq.Context()
         self.sock = self._ctx.socket(zmq.ROUTER)
         self.sock.setsockopt(zmq.LINGER, 0)
@@ -88,17 +101,29 @@ class PolicyServer:
         while stop is None or not stop.is_set():
             if not poller.poll(poll_ms):
                 continue
+            for reply in self.handle_many(self._receive(poller)):
+                if reply is None:
+                    continue
+                try:
+                    self.sock.send_multipart(reply)
+                except zmq.ZMQError:        # the peer is gone or not reading: its reply is dropped
+                    pass
+
+    def _receive(self, poller) -> list[list[bytes]]:
+        """The requests waiting now (up to ``gather``), after up to ``gather_ms`` for more."""
+        import zmq
+        got: list[list[bytes]] = []
+        deadline = time.perf_counter() + self.gather_ms / 1000.0
+        while len(got) < self.gather:
             try:
-                frames = self.sock.recv_multipart(zmq.NOBLOCK)
+                got.append(self.sock.recv_multipart(zmq.NOBLOCK))
+                continue
             except zmq.Again:
-                continue
-            reply = self.handle(frames)
-            if reply is None:
-                continue
-            try:
-                self.sock.send_multipart(reply)
-            except zmq.ZMQError:        # the peer is gone or not reading: its reply is dropped
                 pass
+            left_ms = (deadline - time.perf_counter()) * 1000.0
+            if not got or left_ms <= 0 or not poller.poll(max(1, int(math.ceil(left_ms)))):
+                break
+        return got
 
     def close(self) -> None:
         self.sock.close(linger=0)
@@ -112,6 +137,84 @@ class PolicyServer:
             return None                 # nothing to answer
         cut = 2 if len(frames[1]) == 0 else 1
         return frames[:cut] + self.reply(frames[cut:])
+
+    def handle_many(self, batch: list[list[bytes]]) -> list[list[bytes] | None]:
+        """The replies to several requests' frames, in order: valid predict requests of the
+        same steps and observation shapes are answered by one policy call (at most
+        ``max_batch`` rows); any other request, or a group whose call fails, one by one."""
+        if len(batch) < 2:
+            return [self.handle(f) for f in batch]
+        replies: list[list[bytes] | None] = [None] * len(batch)
+        groups: dict[tuple, list[tuple[int, dict]]] = {}
+        for i, frames in enumerate(batch):
+            job = self._job(frames)
+            if job is None:
+                replies[i] = self.handle(frames)
+            else:
+                groups.setdefault(job["key"], []).append((i, job))
+        for jobs in groups.values():
+            chunk: list[tuple[int, dict]] = []
+            for item in jobs + [None]:
+                if item is not None and sum(j["rows"] for _, j in chunk) + item[1]["rows"] <= self.max_batch:
+                    chunk.append(item)
+                    continue
+                outs = self._predict_together([j for _, j in chunk]) if len(chunk) > 1 else None
+                for n, (i, _) in enumerate(chunk):
+                    replies[i] = outs[n] if outs is not None else self.handle(batch[i])
+                chunk = [item] if item is not None else []
+        return replies
+
+    def _job(self, frames: list[bytes]) -> dict | None:
+        """A valid predict request's parts (envelope, header, checked inputs), or None for
+        anything else (answered alone, with its error where it has one)."""
+        if len(frames) < 2:
+            return None
+        cut = 2 if len(frames[1]) == 0 else 1
+        body = frames[cut:]
+        try:
+            if sum(len(f) for f in body) > self.max_bytes:
+                return None
+            header, arrays = decode(body)
+            if header.get("protocol") != PROTOCOL or header.get("type") != "predict":
+                return None
+            obs, rows, steps, gens = self._request(header, arrays)
+        except Exception:  # noqa: BLE001 - a bad request: its own error reply comes from handle()
+            return None
+        key = (steps, gens is None, type(gens[0]).__name__ if gens else "",
+               tuple((k, str(a.dtype), a.shape[1:]) for k, a in sorted(obs.items())))
+        return {"envelope": frames[:cut], "header": header, "arrays": arrays, "obs": obs, "rows": rows,
+                "steps": steps, "gens": gens, "key": key}
+
+    def _predict_together(self, jobs: list[dict]) -> list[list[bytes]] | None:
+        """One policy call for several requests; their replies, or None when it fails."""
+        obs = {k: np.concatenate([j["obs"][k] for j in jobs]) for k in jobs[0]["obs"]}
+        gens = None if jobs[0]["gens"] is None else [g for j in jobs for g in j["gens"]]
+        total = sum(j["rows"] for j in jobs)
+        try:
+            actions = np.asarray(self.policy.predict_chunk(obs, steps=jobs[0]["steps"], generators=gens),
+                                 dtype=np.float32)
+        except Exception:  # noqa: BLE001 - answered one by one: each request gets its own error
+            return None
+        if actions.shape != (total, self.policy.horizon, self.policy.action_dim):
+            return None
+        self.calls += 1
+        self.gathered_rows.append(total)
+        info = getattr(self.policy, "last_info", {}) or {}
+        replies, start = [], 0
+        for j in jobs:
+            stop = start + j["rows"]
+            out = {"actions": actions[start:stop]}
+            if "rng_state" in j["arrays"]:
+                out["rng_state"] = np.stack([g.get_state().numpy() for g in j["gens"]])
+            # per-row info (an adaptive policy's steps, criticality...) goes to its own rows
+            part = {k: (v[start:stop] if isinstance(v, list) and len(v) == total else v) for k, v in info.items()}
+            head = {"type": "predict", "info": part, "ok": True, "protocol": PROTOCOL}
+            if "id" in j["header"]:
+                head["id"] = j["header"]["id"]
+            self.requests += 1
+            replies.append(j["envelope"] + encode(head, out))
+            start = stop
+        return replies
 
     def reply(self, body: list[bytes]) -> list[bytes]:
         """The reply to one request (header and buffers); never raises. A request's
@@ -218,15 +321,20 @@ class PolicyServer:
             gens.append(g)
         return gens
 
-    def _predict(self, header: dict, arrays: dict[str, np.ndarray]) -> tuple[dict, dict[str, np.ndarray]]:
+    def _request(self, header: dict, arrays: dict[str, np.ndarray]):
+        """A predict request's checked inputs: (obs, rows, steps, generators)."""
         obs, batch = self._observations(arrays)
         steps = header.get("steps")
         if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= MAX_STEPS):
             raise ProtocolError("bad_request", f"steps must be null or an integer in 1..{MAX_STEPS}, got {steps!r}")
-        gens = self._generators(header, arrays, batch)
+        return obs, batch, steps, self._generators(header, arrays, batch)
+
+    def _predict(self, header: dict, arrays: dict[str, np.ndarray]) -> tuple[dict, dict[str, np.ndarray]]:
+        obs, batch, steps, gens = self._request(header, arrays)
         policy = self.policy
         try:
             actions = policy.predict_chunk(obs, steps=steps, generators=gens)
+            self.calls += 1
         except Exception as exc:  # noqa: BLE001 - the policy refused these inputs: one line to the client
             text = str(exc).strip().splitlines()
             raise ProtocolError("predict_failed", f"{type(exc).__name__}: {text[0] if text else ''}") from None
@@ -241,9 +349,9 @@ class PolicyServer:
 
 def serve_policy(policy, description: dict, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, announce=print,
-                 stop: threading.Event | None = None) -> None:
+                 stop: threading.Event | None = None, gather: int = 1, gather_ms: float = 0.0) -> None:
     """Serve ``policy`` until ``stop`` is set or Ctrl-C; ``announce(line)`` gets the address."""
-    server = PolicyServer(policy, description, host, port, max_batch, max_bytes)
+    server = PolicyServer(policy, description, host, port, max_batch, max_bytes, gather, gather_ms)
     try:
         announce(f"serving {description.get('checkpoint') or 'a policy'} on {server.address} (protocol {PROTOCOL})")
         server.serve_forever(stop)

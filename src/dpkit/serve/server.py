@@ -69,9 +69,12 @@ def describe(path: str | Path, policy: Policy, meta: dict, sampler: str = "") ->
 
 def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler: str = "", threads: int = 0,
           max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, announce=print,
-          stop: threading.Event | None = None, device: str = "auto") -> None:
+          stop: threading.Event | None = None, device: str = "auto", gather: int = 1,
+          gather_ms: float = 0.0, ready=None, precision: str = "fp32", engine: str = "eager") -> None:
     """Load the checkpoint at ``ckpt`` (its network on ``device``) and serve it until ``stop``
-    is set or Ctrl-C; ``announce(line)`` is told the address once the socket is bound."""
+    is set or Ctrl-C; ``announce(line)`` is told the address once the socket is bound (and
+    ``ready(server)``, where given, gets the server). ``gather``/``gather_ms``: up to that many
+    waiting predict requests in one policy call (:class:`~dpkit.serve.adapter.PolicyServer`)."""
     if threads:
         import torch
         torch.set_num_threads(int(threads))
@@ -82,9 +85,16 @@ def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler:
     dev = resolve_device(device)
     if dev.type != "cpu":
         policy = policy.to(dev)
-    server = PolicyServer(policy, describe(path, policy, meta, sampler), host, port, max_batch, max_bytes)
+    if precision != "fp32":
+        policy = policy.set_precision(precision)
+    if engine != "eager":
+        policy = policy.set_engine(engine)
+    server = PolicyServer(policy, describe(path, policy, meta, sampler), host, port, max_batch, max_bytes,
+                          gather, gather_ms)
     try:
         announce(f"serving {ckpt} on {server.address} (protocol {PROTOCOL})")
+        if ready is not None:
+            ready(server)
         server.serve_forever(stop)
     finally:
         server.close()
