@@ -30,13 +30,14 @@ import torch
 from dpkit.config import from_dict
 from dpkit.policy.config import PolicyConfig, preset
 from dpkit.policy.diffusion import DiffusionModel
-from dpkit.policy.base import resolve_device
+from dpkit.policy.base import check_engine, check_precision, resolve_device
 from dpkit.policy.diffusion_policy import DiffusionPolicy
 from dpkit.policy.normalizer import Normalizer
 from dpkit.policy.samplers import sampler_names
 
 
 DEVICE = torch.device("cpu")
+PRECISION, ENGINE = "fp32", "eager"
 
 
 def sync() -> None:
@@ -85,7 +86,7 @@ def build(name: str, sampler: str = "ddim") -> DiffusionPolicy:
 
 def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interleave: bool = False,
                  sampler: str = "ddim") -> dict:
-    pol = build(name, sampler)
+    pol = build(name, sampler).set_precision(PRECISION).set_engine(ENGINE)
     model = pol.model
     out = {"preset": name, "sampler": sampler, "parameters": pol.parameters,
            "encoder_parameters": sum(p.numel() for p in model.encoder.parameters()),
@@ -102,6 +103,7 @@ def bench_preset(name: str, runs: int, batches: list[int], ks: list[int], interl
             cond = model.encode(images, low)
             x = torch.randn(b, pol.horizon, pol.action_dim, device=DEVICE)
             t = torch.full((b,), 50, device=DEVICE)
+            # (at bf16/fp16 the encoder and U-Net forwards run under autocast themselves: set_precision)
             timers = {"encoder": lambda: model.encode(*pol.prepare(obs)), "unet": lambda: model.unet(x, t, cond)}
             if interleave:
                 rows = {}
@@ -161,12 +163,15 @@ def main() -> None:
                     help="torch threads (0: all cores). On a loaded machine use 1: with more threads than free "
                          "cores, the many small ops of a sampling loop wait on each other")
     ap.add_argument("--device", default="cpu", help="auto | cpu | cuda[:N] | mps (where the networks run)")
+    ap.add_argument("--precision", default="fp32", help="fp32 | bf16 | fp16 (torch.autocast on the device)")
+    ap.add_argument("--engine", default="eager", help="eager | compile (torch.compile; its first calls compile)")
     args = ap.parse_args()
-    global DEVICE
+    global DEVICE, PRECISION, ENGINE
     DEVICE = resolve_device(args.device)
+    PRECISION, ENGINE = check_precision(args.precision), check_engine(args.engine)
     torch.set_num_threads(args.threads or os.cpu_count() or 1)
     res = {"device": str(DEVICE) + (f" ({torch.cuda.get_device_name(DEVICE)})" if DEVICE.type == "cuda" else ""), "threads": torch.get_num_threads(), "torch": torch.__version__,
-           "interleave": args.interleave, "presets": []}
+           "interleave": args.interleave, "precision": PRECISION, "engine": ENGINE, "presets": []}
     for name in args.presets.split(","):
         res["presets"].append(bench_preset(name, args.runs, [int(b) for b in args.batches.split(",")],
                                            [int(k) for k in args.ks.split(",")], args.interleave,

@@ -832,6 +832,23 @@ def engines(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def precision(root: Path) -> str:
+    """docs/engines.md: --precision's effect on success and chunk time, paired on the same episodes
+    (benchmarks/precision.py)."""
+    d = _load(root, "precision.json")
+    lines = ["| policy | K | precision | success [95 % CI] | vs fp32: won / lost alone, p |",
+             "|---|---|---|---|---|"]
+    for r in d["rows"]:
+        v = r.get("vs_fp32")
+        lines.append(f"| {r['policy']} | {r['steps']} | {r['precision']} | {_pct(r['success_rate'])} "
+                     f"[{_pct(r['ci95'][0])}, {_pct(r['ci95'][1])}] | "
+                     + (f"{v['a_only']} / {v['b_only']}, p = {_p(v['p_value'])}" if v else "–") + " |")
+    lines.append(f"\n{d['episodes']} seeded episodes per row (seed {d['seed']}, the same for every precision), "
+                 f"on the {d['device'].upper()}, one training seed per policy (the chunk times: the engine table above, "
+                 f"measured quietly; these evaluations shared the machine).")
+    return "\n".join(lines) + "\n"
+
+
 def vs_lerobot(root: Path) -> str:
     """docs/engines.md: dpkit's engines against LeRobot 0.6.1 at the chi2023 size, one run (benchmarks/vs_lerobot.py)."""
     d = _load(root, "vs_lerobot.json")
@@ -877,6 +894,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "generic-toy": generic_toy,
              "engines": engines,
              "vs-lerobot": vs_lerobot,
+             "precision": precision,
              "quality-correlations": quality_correlations}
 
 
