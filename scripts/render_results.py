@@ -844,8 +844,7 @@ def precision(root: Path) -> str:
                      f"[{_pct(r['ci95'][0])}, {_pct(r['ci95'][1])}] | "
                      + (f"{v['a_only']} / {v['b_only']}, p = {_p(v['p_value'])}" if v else "–") + " |")
     lines.append(f"\n{d['episodes']} seeded episodes per row (seed {d['seed']}, the same for every precision), "
-                 f"on the {d['device'].upper()}, one training seed per policy (the chunk times: the engine table above, "
-                 f"measured quietly; these evaluations shared the machine).")
+                 f"on the {d['device'].upper()}, one training seed per policy.")
     return "\n".join(lines) + "\n"
 
 
