@@ -1,0 +1,33 @@
+"""benchmarks/distill_cost.py: the student's distillation and its teacher's training re-timed in one run."""
+
+import json
+import shutil
+
+import pytest
+
+from conftest import load_repo_script, run_cli
+
+
+@pytest.mark.slow
+def test_distill_cost_times_both_and_keeps_the_experiment_s_own(tmp_path, tiny_policy, tiny_store, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copytree(tiny_policy, run / "teacher")
+    cfg = (run / "teacher" / "train_config.yaml").read_text()
+    (run / "teacher" / "train_config.yaml").write_text(cfg.replace(str(tiny_store.parent / "policy"), str(run / "teacher")))
+    code, _, err = run_cli(["distill", str(run / "teacher"), "--out", str(run / "student"), "--steps_per_stage", "2",
+                            "--start_steps", "4", "--progress", "false"], capsys)
+    assert code == 0, err
+    (run / "experiment_log.json").write_text(json.dumps({"steps": [
+        {"kind": "train", "name": "teacher", "seconds": 100.0}, {"kind": "distill", "name": "student", "seconds": 5.0}]}))
+    before = (run / "student" / "policy" / "policy.json").read_text()
+    mod = load_repo_script("benchmarks/distill_cost.py")
+    out = tmp_path / "cost.json"
+    assert mod.main([str(run), "--short", "2", "--long", "6", "--out", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["teacher_steps"] == 12 and row["distill_seconds"] > 0 and row["train_seconds_estimated"] > 0
+    assert row["cost_fraction"] == pytest.approx(row["distill_seconds"] / row["train_seconds_estimated"])
+    assert row["logged"]["cost_fraction"] == pytest.approx(0.05)
+    assert (run / "student" / "policy" / "policy.json").read_text() == before    # the run's own student untouched
+    with pytest.raises(SystemExit, match="not found"):
+        mod.main([str(tmp_path / "nowhere")])
