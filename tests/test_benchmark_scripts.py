@@ -1,4 +1,4 @@
-"""benchmarks/distill_cost.py: the student's distillation and its teacher's training re-timed in one run."""
+"""benchmarks/distill_cost.py (distillation and training re-timed in one run) and benchmarks/precision.py (--precision paired with fp32), on tiny inputs."""
 
 import json
 import shutil
@@ -31,3 +31,17 @@ def test_distill_cost_times_both_and_keeps_the_experiment_s_own(tmp_path, tiny_p
     assert (run / "student" / "policy" / "policy.json").read_text() == before    # the run's own student untouched
     with pytest.raises(SystemExit, match="not found"):
         mod.main([str(tmp_path / "nowhere")])
+
+
+@pytest.mark.slow
+def test_precision_benchmark_pairs_each_precision_with_fp32(tmp_path, tiny_policy):
+    mod = load_repo_script("benchmarks/precision.py")
+    out = tmp_path / "p"
+    assert mod.main([f"{tiny_policy}@2", "--names", "p", "--episodes", "2", "--workers", "0", "--out", str(out),
+                     "--precisions", "fp32,bf16", "--publish", str(tmp_path / "pub.json")]) == 0
+    doc = json.loads((tmp_path / "pub.json").read_text())
+    assert [(r["policy"], r["precision"]) for r in doc["rows"]] == [("p", "fp32"), ("p", "bf16")]
+    assert "vs_fp32" not in doc["rows"][0] and doc["rows"][1]["vs_fp32"]["episodes"] == 2
+    assert json.loads((out / "bf16" / "summary.json").read_text())["policies"][0]["precision"] == "bf16"
+    with pytest.raises(SystemExit, match="start with fp32"):
+        mod.main([str(tiny_policy), "--out", str(out), "--precisions", "bf16"])
