@@ -60,13 +60,17 @@ class AdaptivePolicy(Policy):
         self.prober = self.base if same else self.prober.to(device)
         return self
 
+    def _networks(self) -> list[Policy]:
+        """The base and, where it is another policy, the prober."""
+        return [self.base] if self.prober is self.base else [self.base, self.prober]
+
     def set_precision(self, name: str) -> "AdaptivePolicy":
-        for p in {id(self.base): self.base, id(self.prober): self.prober}.values():
+        for p in self._networks():
             p.set_precision(name)
         return self
 
     def set_engine(self, name: str) -> "AdaptivePolicy":
-        for p in {id(self.base): self.base, id(self.prober): self.prober}.values():
+        for p in self._networks():
             p.set_engine(name)
         return self
 

@@ -33,27 +33,13 @@ def _runtime(cfg: EvalConfig, shared: bool = False) -> dict:
 def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, runtime: dict | None = None):
     """The policy of an entry: a checkpoint (its network on ``runtime``'s device, precision
     and engine), or a policy server's ``tcp://HOST:PORT`` (the server chooses those)."""
-    runtime = {"device": "cpu", "precision": "fp32", "engine": "eager", **(runtime or {})}
     if str(ckpt).startswith("tcp://"):
         from dpkit.serve.remote import RemotePolicy
         policy = RemotePolicy(ckpt, timeout_s=remote_timeout_s)
     else:
         from dpkit.factory import load_policy
-        from dpkit.policy.base import resolve_device
-        policy = load_policy(ckpt, sampler=sampler)
-        dev = resolve_device(runtime["device"])
-        if dev.type != "cpu":
-            try:
-                policy = policy.to(dev)
-            except DpkitError:
-                if runtime["device"] != "auto":
-                    raise
-                # auto: the best this policy can use -- a kind without this device's path
-                # (an exported graph without ONNX Runtime's CUDA provider) stays on the CPU
-        if runtime["precision"] != "fp32":
-            policy = policy.set_precision(runtime["precision"])
-        if runtime["engine"] != "eager":
-            policy = policy.set_engine(runtime["engine"])
+        from dpkit.policy.base import place
+        policy = place(load_policy(ckpt, sampler=sampler), **(runtime or {"device": "cpu"}))
     if action_steps:
         policy.n_action_steps = int(action_steps)
     return policy

@@ -85,6 +85,25 @@ def autocast(device: torch.device, precision: str):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16 if precision == "bf16" else torch.float16)
 
 
+def place(policy: "Policy", device: str = "auto", precision: str = "fp32", engine: str = "eager") -> "Policy":
+    """``policy`` with its network on ``device`` at ``precision`` through ``engine``. ``auto``
+    is the best this policy can use: a kind without the chosen device's path (an exported
+    graph without ONNX Runtime's CUDA provider) stays on the CPU; a device named outright is
+    its one-line error."""
+    dev = resolve_device(device)
+    if dev.type != "cpu":
+        try:
+            policy = policy.to(dev)
+        except DpkitError:
+            if str(device or "auto").strip().lower() != "auto":
+                raise
+    if precision != "fp32":
+        policy = policy.set_precision(precision)
+    if engine != "eager":
+        policy = policy.set_engine(engine)
+    return policy
+
+
 def resolve_device(name: str = "auto") -> torch.device:
     """``auto``: the first CUDA GPU, else Apple's MPS, else the CPU; ``cpu``, ``cuda``,
     ``cuda:N`` or ``mps`` as asked, with a one-line error where this machine has none."""

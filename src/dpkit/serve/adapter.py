@@ -133,10 +133,11 @@ class PolicyServer:
     def handle(self, frames: list[bytes]) -> list[bytes] | None:
         """The reply frames (routing envelope first) to a request's frames as the ROUTER
         socket gives them: [peer id, (empty delimiter of a REQ peer), header, buffers...]."""
-        if len(frames) < 2:
+        parts = _split(frames)
+        if parts is None:
             return None                 # nothing to answer
-        cut = 2 if len(frames[1]) == 0 else 1
-        return frames[:cut] + self.reply(frames[cut:])
+        envelope, body = parts
+        return envelope + self.reply(body)
 
     def handle_many(self, batch: list[list[bytes]]) -> list[list[bytes] | None]:
         """The replies to several requests' frames, in order: valid predict requests of the
@@ -167,22 +168,21 @@ class PolicyServer:
     def _job(self, frames: list[bytes]) -> dict | None:
         """A valid predict request's parts (envelope, header, checked inputs), or None for
         anything else (answered alone, with its error where it has one)."""
-        if len(frames) < 2:
+        parts = _split(frames)
+        if parts is None:
             return None
-        cut = 2 if len(frames[1]) == 0 else 1
-        body = frames[cut:]
+        envelope, body = parts
         try:
-            if sum(len(f) for f in body) > self.max_bytes:
-                return None
-            header, arrays = decode(body)
-            if header.get("protocol") != PROTOCOL or header.get("type") != "predict":
+            header, arrays = self._decoded(body)
+            self._check_protocol(header)
+            if header.get("type") != "predict":
                 return None
             obs, rows, steps, gens = self._request(header, arrays)
         except Exception:  # noqa: BLE001 - a bad request: its own error reply comes from handle()
             return None
         key = (steps, gens is None, type(gens[0]).__name__ if gens else "",
                tuple((k, str(a.dtype), a.shape[1:]) for k, a in sorted(obs.items())))
-        return {"envelope": frames[:cut], "header": header, "arrays": arrays, "obs": obs, "rows": rows,
+        return {"envelope": envelope, "header": header, "arrays": arrays, "obs": obs, "rows": rows,
                 "steps": steps, "gens": gens, "key": key}
 
     def _predict_together(self, jobs: list[dict]) -> list[list[bytes]] | None:
@@ -222,14 +222,8 @@ class PolicyServer:
         self.requests += 1
         header: dict = {}
         try:
-            size = sum(len(f) for f in body)
-            if size > self.max_bytes:
-                raise ProtocolError("too_large", f"message of {size} bytes is above the limit of {self.max_bytes}")
-            header, arrays = decode(body)
-            version = header.get("protocol")
-            if version != PROTOCOL:
-                raise ProtocolError("protocol", f"protocol version {version!r} is not served here (this server "
-                                                f"speaks {PROTOCOL}, dpkit {__version__})")
+            header, arrays = self._decoded(body)
+            self._check_protocol(header)
             kind = header.get("type")
             if kind == "hello":
                 out, out_arrays = self._hello(), {}
@@ -249,6 +243,20 @@ class PolicyServer:
             code, text = "internal", f"{type(exc).__name__}: {exc}"
         self.errors += 1
         return error_reply(code, text, header.get("id") if isinstance(header, dict) else None)
+
+    def _decoded(self, body: list[bytes]):
+        """A request's (header, arrays), or a too_large error above ``max_bytes``."""
+        size = sum(len(f) for f in body)
+        if size > self.max_bytes:
+            raise ProtocolError("too_large", f"message of {size} bytes is above the limit of {self.max_bytes}")
+        return decode(body)
+
+    @staticmethod
+    def _check_protocol(header: dict) -> None:
+        version = header.get("protocol")
+        if version != PROTOCOL:
+            raise ProtocolError("protocol", f"protocol version {version!r} is not served here (this server "
+                                            f"speaks {PROTOCOL}, dpkit {__version__})")
 
     def _hello(self) -> dict:
         return {"type": "hello", "dpkit": __version__, "policy": self.description,
@@ -345,6 +353,15 @@ class PolicyServer:
         if "rng_state" in arrays:
             out["rng_state"] = np.stack([g.get_state().numpy() for g in gens])
         return {"type": "predict", "info": getattr(policy, "last_info", {}) or {}}, out
+
+
+def _split(frames: list[bytes]) -> tuple[list[bytes], list[bytes]] | None:
+    """(routing envelope, request body) of a ROUTER socket's frames -- [peer id, (empty
+    delimiter of a REQ peer), header, buffers...] -- or None when there is no body."""
+    if len(frames) < 2:
+        return None
+    cut = 2 if len(frames[1]) == 0 else 1
+    return frames[:cut], frames[cut:]
 
 
 def serve_policy(policy, description: dict, host: str = "127.0.0.1", port: int = DEFAULT_PORT,

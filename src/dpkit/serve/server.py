@@ -80,15 +80,8 @@ def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler:
         torch.set_num_threads(int(threads))
     path = resolve(ckpt)
     meta = read_meta(path)
-    policy = load_policy(path, sampler=sampler)
-    from dpkit.policy.base import resolve_device
-    dev = resolve_device(device)
-    if dev.type != "cpu":
-        policy = policy.to(dev)
-    if precision != "fp32":
-        policy = policy.set_precision(precision)
-    if engine != "eager":
-        policy = policy.set_engine(engine)
+    from dpkit.policy.base import place
+    policy = place(load_policy(path, sampler=sampler), device, precision, engine)
     server = PolicyServer(policy, describe(path, policy, meta, sampler), host, port, max_batch, max_bytes,
                           gather, gather_ms)
     try:
