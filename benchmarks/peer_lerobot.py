@@ -1,6 +1,7 @@
 """dpkit's default recipe against LeRobot 0.6.1's DiffusionPolicy on the same store (issue 33).
 
-    python benchmarks/peer_lerobot.py run   STORE.zarr RUNS/peer --dpkit RUNS/i27 [--seeds 0 1 2] [--episodes 200]
+    python benchmarks/peer_lerobot.py run   STORE.zarr RUNS/peer [--seeds 0 1 2] [--episodes 200] \
+        [--state KEYS --env-state KEYS]       # the last two for a dpkit record-gym store
     python benchmarks/peer_lerobot.py table RUNS/peer --dpkit RUNS/i27 [--dpkit-variant rel-x0] \
         [--out benchmarks/results/peer_lerobot.json]
 
@@ -44,7 +45,8 @@ def sh(*cmd: str) -> None:
 def run(args) -> None:
     data = args.root / f"{Path(args.store).stem}-lerobot"
     if not (data / "meta" / "info.json").is_file():
-        sh(sys.executable, str(HERE / "peer" / "export_store.py"), args.store, str(data))
+        extra = ["--state", args.state, "--env-state", args.env_state] if args.state else []
+        sh(sys.executable, str(HERE / "peer" / "export_store.py"), args.store, str(data), *extra)
     for seed in args.seeds:
         run_dir = args.root / f"lr-s{seed}"
         if not (run_dir / "train_time.json").is_file():
@@ -134,6 +136,8 @@ def main(argv=None) -> None:
     r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     r.add_argument("--episodes", type=int, default=200)
     r.add_argument("--eval-seed", type=int, default=1000)
+    r.add_argument("--state", default="", help="a record-gym store: its keys of observation.state (export_store.py)")
+    r.add_argument("--env-state", default="", help="a record-gym store: its keys of observation.environment_state")
     t = sub.add_parser("table")
     t.add_argument("root", type=Path)
     t.add_argument("--dpkit", type=Path, required=True)

@@ -1,11 +1,15 @@
-"""A dpkit push-cube store as the LeRobot dataset a LeRobot user would train on (dpkit venv).
+"""A dpkit store as the LeRobot dataset a LeRobot user would train on (dpkit venv).
 
     python benchmarks/peer/export_store.py STORE.zarr OUT_DIR [--checkpoint CKPT]
+    python benchmarks/peer/export_store.py GYM.zarr OUT_DIR --state KEY[,KEY] --env-state KEY[,KEY]
 
 The features are the ones dpkit's tiny state policy sees, under LeRobot's names:
 ``observation.state`` = the EE position (2), ``observation.environment_state`` = the cube's
 x, y, sin 4 yaw, cos 4 yaw (dpkit.policy.features), ``action`` = the store's action (the
-checkpoint's ``action_key``; default ``action``). Written with dpkit's own LeRobot v3 writer.
+checkpoint's ``action_key``; default ``action``). A ``dpkit record-gym`` store has no push-cube
+keys: ``--state`` and ``--env-state`` name the store keys whose concatenation (in that order) is
+``observation.state`` and ``observation.environment_state`` (LeRobot's state-only DiffusionPolicy
+wants both). Written with dpkit's own LeRobot v3 writer.
 ``OUT_DIR/meta/peer.json`` keeps what the policy server must tell ``dpkit eval`` (env config,
 action mode, observation groups) and which store keys feed which feature.
 """
@@ -24,6 +28,8 @@ ap = argparse.ArgumentParser()
 ap.add_argument("store")
 ap.add_argument("out", type=Path)
 ap.add_argument("--checkpoint", default="")
+ap.add_argument("--state", default="", help="gym store: keys of observation.state (comma-separated)")
+ap.add_argument("--env-state", default="", help="gym store: keys of observation.environment_state")
 args = ap.parse_args()
 store = EpisodeStore.open(args.store)
 action_key = "action"
@@ -31,6 +37,32 @@ if args.checkpoint:
     ckpt = Path(args.checkpoint) / "policy" if (Path(args.checkpoint) / "policy").is_dir() else Path(args.checkpoint)
     meta = json.loads((ckpt / "policy.json").read_text())
     action_key = meta["policy_config"].get("action_key", "action")
+if "gym" in store.attrs:
+    state, env_keys = [k for k in args.state.split(",") if k], [k for k in args.env_state.split(",") if k]
+    if not state or not env_keys:
+        raise SystemExit("error: a gym store needs --state and --env-state (its keys: "
+                         + ", ".join(store.attrs["observation_keys"]["lowdim"]) + ")")
+    action_key = store.attrs.get("action_key", "action")
+    keys = state + env_keys + [action_key]
+    first = store.episode(0, keys)
+    cat = lambda ep, ks: np.concatenate([np.asarray(ep[k], np.float32).reshape(len(ep[k]), -1) for k in ks], -1)
+    features = {"observation.state": ("float32", (cat(first, state).shape[1],)),
+                "observation.environment_state": ("float32", (cat(first, env_keys).shape[1],)),
+                "action": ("float32", (first[action_key].shape[1],))}
+    writer = V3Writer(args.out, float(store.attrs["fps"]), features, robot_type=store.attrs["gym"]["env_id"])
+    for i in range(store.n_episodes):
+        ep = store.episode(i, keys)
+        writer.add_episode({"observation.state": cat(ep, state), "observation.environment_state": cat(ep, env_keys),
+                            "action": ep[action_key].astype(np.float32)}, store.attrs["gym"]["env_id"])
+    writer.close()
+    peer = {"store": str(args.store), "action_key": action_key,
+            "inputs": {"observation.state": state, "observation.environment_state": env_keys},
+            "obs_shapes": {k: [int(np.asarray(first[k]).reshape(len(first[k]), -1).shape[1])] for k in state + env_keys},
+            "meta": {"gym": store.attrs["gym"], "policy_config": {"lowdim_inputs": state + env_keys},
+                     "kind": "lerobot-diffusion"}}
+    (args.out / "meta" / "peer.json").write_text(json.dumps(peer, indent=1))
+    print(f"wrote {args.out}: {store.n_episodes} episodes, {writer.frames} frames, action '{action_key}'")
+    raise SystemExit(0)
 fps = float(store.attrs["env_config"]["control_hz"])
 first = store.episode(0, ["ee_pos", "cube_pose", action_key])
 features = {"observation.state": ("float32", (first["ee_pos"].shape[1],)),

@@ -7,7 +7,9 @@ The adapter is dpkit's ``dpkit.serve.adapter`` (numpy + pyzmq; dpkit's ``src`` o
 this file only maps the protocol's observations to LeRobot's batch and back. A request's
 ``ee_pos`` (B, 2, 2) becomes ``observation.state``, its ``cube_pose`` (B, 2, 3) becomes
 ``observation.environment_state`` = (x, y, sin 4 yaw, cos 4 yaw), as in the dataset
-(benchmarks/peer/export_store.py). LeRobot's own pre-processor normalises them and its
+(benchmarks/peer/export_store.py); for a ``dpkit record-gym`` store the dataset's
+``meta/peer.json`` names the store keys of each feature, and a request's keys are concatenated
+the same way. LeRobot's own pre-processor normalises them and its
 post-processor un-normalises the actions; the sampling is LeRobot's
 ``conditional_sample`` over the whole horizon (so the reply has all 16 actions) with DDIM at
 the request's number of steps (default ``--steps``), the noise drawn per row from the
@@ -48,7 +50,10 @@ class LeRobotDiffusion:
     obs_keys = ("ee_pos", "cube_pose")
     image_keys = ()
 
-    def __init__(self, path: Path, steps: int):
+    def __init__(self, path: Path, steps: int, inputs: dict | None = None):
+        self.inputs = inputs            # gym store: feature -> [store keys], else the push-cube mapping
+        if inputs:
+            self.obs_keys = tuple(inputs["observation.state"]) + tuple(inputs["observation.environment_state"])
         self.policy = DiffusionPolicy.from_pretrained(str(path))
         self.policy.eval()
         self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=str(path))
@@ -66,8 +71,12 @@ class LeRobotDiffusion:
     @torch.no_grad()
     def predict_chunk(self, obs, steps=None, generators=None):
         k = int(steps or self.default_steps)
-        batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
-                 "observation.environment_state": torch.from_numpy(env_state(obs["cube_pose"]))}
+        if self.inputs:
+            batch = {f: torch.from_numpy(np.concatenate([np.asarray(obs[k], np.float32) for k in keys], -1))
+                     for f, keys in self.inputs.items()}
+        else:
+            batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
+                     "observation.environment_state": torch.from_numpy(env_state(obs["cube_pose"]))}
         batch = self.pre(batch)
         d = self.policy.diffusion
         d.num_inference_steps = k
@@ -95,14 +104,17 @@ def main():
     if args.threads:
         torch.set_num_threads(args.threads)
     peer = json.loads((args.dataset / "meta" / "peer.json").read_text())
-    policy = LeRobotDiffusion(args.checkpoint, args.steps)
+    gym = "gym" in peer["meta"]
+    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if gym else None)
+    shapes = peer["obs_shapes"] if gym else {"ee_pos": [2], "cube_pose": [3]}
+    zeros = {k: np.zeros((1, policy.n_obs_steps, *v), np.float32) for k, v in shapes.items()}
     weights = args.checkpoint / "model.safetensors"
     fp = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] + f"-ddim{args.steps}"
-    desc = description(policy, peer["meta"], obs_shapes={"ee_pos": [2], "cube_pose": [3]},
+    desc = description(policy, peer["meta"], obs_shapes=shapes,
                        name=f"lerobot:{args.checkpoint}", fingerprint=fp, kind="lerobot-diffusion",
                        sampler="ddim")
     if args.time:
-        obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
+        obs = {k: np.full_like(v, 0.3) for k, v in zeros.items()}
         out = {"threads": torch.get_num_threads(), "calls": args.time, "median_ms": {}}
         for k in (10, 1):
             times = []
@@ -114,7 +126,7 @@ def main():
         print(json.dumps(out))
         return
     t = time.perf_counter()
-    policy.predict_chunk({"ee_pos": np.zeros((1, 2, 2), np.float32), "cube_pose": np.zeros((1, 2, 3), np.float32)})
+    policy.predict_chunk(zeros)
     print(f"warm-up call {1000 * (time.perf_counter() - t):.1f} ms", flush=True)
     serve_policy(policy, desc, args.host, args.port, announce=lambda line: print(line, flush=True))
 
