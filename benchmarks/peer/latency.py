@@ -35,7 +35,11 @@ here = Path(__file__).resolve().parent
 lr_python = os.environ.get("LEROBOT_PYTHON", "/work/lerobot-venv/bin/python")
 ckpt = args.lerobot_run / "checkpoints" / "last" / "pretrained_model"
 env = {**os.environ, "PYTHONPATH": str(here.parents[1] / "src")}
-obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
+peer = json.loads((Path(args.dataset) / "meta" / "peer.json").read_text())
+if "gym" in peer["meta"]:           # a record-gym store: its keys and sizes (benchmarks/peer/export_store.py)
+    obs = {k: np.full((1, 2, *shape), 0.3, np.float32) for k, shape in peer["obs_shapes"].items()}
+else:
+    obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
 
 
 def timed(fn, k):
