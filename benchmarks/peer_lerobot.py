@@ -30,7 +30,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from dpkit.eval.episodes import episode_successes
+from dpkit.eval.episodes import episode_successes, read_episodes
 from dpkit.stats import paired_comparison, wilson_interval
 
 HERE = Path(__file__).resolve().parent
@@ -58,16 +58,19 @@ def run(args) -> None:
 
 
 def _side(evals: dict[int, Path], train_s: dict[int, float | None], samples: int) -> dict:
-    rates, succ, n = {}, 0, 0
+    rates, succ, n, returns = {}, 0, 0, []
     for seed, ev in sorted(evals.items()):
         pol = json.loads((ev / "summary.json").read_text())["policies"][0]
         rates[seed] = pol["success_rate"]
         succ, n = succ + pol["successes"], n + pol["episodes"]
+        returns += [e["return"] for e in read_episodes(ev / pol["name"] / "episodes.jsonl") if "return" in e]
     row = {"seeds": sorted(evals), "per_seed": rates, "mean": statistics.mean(rates.values()),
            "sd": statistics.stdev(rates.values()) if len(rates) > 1 else None,
            "pooled": {"successes": succ, "episodes": n, "ci95": list(wilson_interval(succ, n))},
            "train_seconds": train_s,
            "samples_per_s": {s: samples / t if t else None for s, t in train_s.items()}}
+    if returns:                                     # a gymnasium env: the episodes' returns, pooled
+        row["mean_return"] = statistics.mean(returns)
     return row
 
 

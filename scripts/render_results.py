@@ -76,12 +76,19 @@ def _ablation(d: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def peer_lerobot(root: Path) -> str:
-    d = _load(root, "peer_lerobot.json")
-    lat = _load(root, "peer_latency.json") if (root / "benchmarks/results/peer_latency.json").is_file() else None
-    lines = ["| policy | seeds | success per seed | mean ± sd | pooled [95 % CI] | training, seed 0: s (samples/s) "
-             "| ms per chunk K=10 / K=1 |", "|---|---|---|---|---|---|---|"]
-    rows = [("dpkit default (tiny, x0, ee_rel)", d["dpkit"], "dpkit_in_process_ms"),
+def peer(results: str, latency: str, dpkit_label: str):
+    """The dpkit-vs-LeRobot table of a benchmarks/peer_lerobot.py results file (and its latency file)."""
+    return lambda root: _peer(root, results, latency, dpkit_label)
+
+
+def _peer(root: Path, results: str, latency: str, dpkit_label: str) -> str:
+    d = _load(root, results)
+    lat = _load(root, latency) if (root / "benchmarks/results" / latency).is_file() else None
+    returns = "mean_return" in d["dpkit"]
+    lines = ["| policy | seeds | success per seed | mean ± sd | pooled [95 % CI] | "
+             + ("mean return | " if returns else "") + "training, seed 0: s (samples/s) "
+             "| ms per chunk K=10 / K=1 |", "|---|---|---|---|---|---|---|" + ("---|" if returns else "")]
+    rows = [(dpkit_label, d["dpkit"], "dpkit_in_process_ms"),
             (f"LeRobot {d['lerobot']['version']} DiffusionPolicy (its defaults)", d["lerobot"],
              "lerobot_in_process_ms")]
     rows += [(f"LeRobot, {v['label']}", v, None) for v in d.get("variants", [])]
@@ -89,8 +96,9 @@ def peer_lerobot(root: Path) -> str:
         t0, sps0 = r["train_seconds"].get("0"), r["samples_per_s"].get("0")
         train = f"{t0:.0f} ({sps0:.0f})" if t0 and sps0 else "—"
         ms = f"{lat[key]['10']:.1f} / {lat[key]['1']:.1f}" if lat and key else "—"
+        ret = f"{r['mean_return']:.0f} | " if returns else ""
         lines.append(f"| {label} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} | "
-                     f"{_mean_sd(r)} | {_ci(r['pooled'])} | {train} | {ms} |")
+                     f"{_mean_sd(r)} | {_ci(r['pooled'])} | {ret}{train} | {ms} |")
     p = d["paired_dpkit_vs_lerobot"]
     lines.append("")
     lines.append(f"Paired on the {p['episodes']} shared (training seed, episode) pairs: dpkit alone succeeds in "
@@ -878,7 +886,9 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "defaults-screen": ablation("defaults_screen.json"),
              "batch-screen": ablation("batch_screen.json"),
              "distill-screen": ablation("distill_screen.json"),
-             "peer-lerobot": peer_lerobot,
+             "peer-lerobot": peer("peer_lerobot.json", "peer_latency.json", "dpkit default (tiny, x0, ee_rel)"),
+             "peer-lerobot-lander": peer("peer_lerobot_lander.json", "peer_latency_lander.json",
+                                         "dpkit default (tiny, x0)"),
              "state-goal": state_goal,
              "cube-size": cube_size,
              "distill-rgb": distill_rgb,
