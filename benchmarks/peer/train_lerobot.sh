@@ -7,6 +7,7 @@
 # inference is set at serve time (benchmarks/peer/lerobot_server.py --steps).
 #   bash benchmarks/peer/train_lerobot.sh DATASET_DIR OUT_DIR SEED [LEROBOT_BIN_DIR]
 # EXTRA="--policy.prediction_type=sample --policy.optimizer_lr=5e-4" adds flags (a variant).
+# LeRobot's venv: python3.12 -m venv V && V/bin/pip install "lerobot[diffusion,dataset,training]==0.6.1" pyzmq
 set -euo pipefail
 DATA=$1; OUT=$2; SEED=$3; BIN=${4:-/work/lerobot-venv/bin}
 STEPS=${STEPS:-3000}; BATCH=${BATCH:-64}; WORKERS=${WORKERS:-2}
