@@ -24,61 +24,82 @@ from dpkit.data.lerobot_v3_writer import V3Writer
 from dpkit.data.store import EpisodeStore
 from dpkit.policy.features import lowdim_feature
 
-ap = argparse.ArgumentParser()
-ap.add_argument("store")
-ap.add_argument("out", type=Path)
-ap.add_argument("--checkpoint", default="")
-ap.add_argument("--state", default="", help="gym store: keys of observation.state (comma-separated)")
-ap.add_argument("--env-state", default="", help="gym store: keys of observation.environment_state")
-args = ap.parse_args()
-store = EpisodeStore.open(args.store)
-action_key = "action"
-if args.checkpoint:
-    ckpt = Path(args.checkpoint) / "policy" if (Path(args.checkpoint) / "policy").is_dir() else Path(args.checkpoint)
-    meta = json.loads((ckpt / "policy.json").read_text())
-    action_key = meta["policy_config"].get("action_key", "action")
-if "gym" in store.attrs:
-    state, env_keys = [k for k in args.state.split(",") if k], [k for k in args.env_state.split(",") if k]
+
+def _cat(ep: dict, keys: list[str]) -> np.ndarray:
+    """The named per-step arrays of an episode side by side, as float32 (T, D)."""
+    return np.concatenate([np.asarray(ep[k], np.float32).reshape(len(ep[k]), -1) for k in keys], -1)
+
+
+def export_gym(store: EpisodeStore, out: Path, state: list[str], env_keys: list[str]) -> dict:
+    """A ``dpkit record-gym`` store: the named keys as LeRobot's two state features."""
     if not state or not env_keys:
         raise SystemExit("error: a gym store needs --state and --env-state (its keys: "
                          + ", ".join(store.attrs["observation_keys"]["lowdim"]) + ")")
     action_key = store.attrs.get("action_key", "action")
     keys = state + env_keys + [action_key]
     first = store.episode(0, keys)
-    cat = lambda ep, ks: np.concatenate([np.asarray(ep[k], np.float32).reshape(len(ep[k]), -1) for k in ks], -1)
-    features = {"observation.state": ("float32", (cat(first, state).shape[1],)),
-                "observation.environment_state": ("float32", (cat(first, env_keys).shape[1],)),
+    features = {"observation.state": ("float32", (_cat(first, state).shape[1],)),
+                "observation.environment_state": ("float32", (_cat(first, env_keys).shape[1],)),
                 "action": ("float32", (first[action_key].shape[1],))}
-    writer = V3Writer(args.out, float(store.attrs["fps"]), features, robot_type=store.attrs["gym"]["env_id"])
+    env_id = store.attrs["gym"]["env_id"]
+    writer = V3Writer(out, float(store.attrs["fps"]), features, robot_type=env_id)
     for i in range(store.n_episodes):
         ep = store.episode(i, keys)
-        writer.add_episode({"observation.state": cat(ep, state), "observation.environment_state": cat(ep, env_keys),
-                            "action": ep[action_key].astype(np.float32)}, store.attrs["gym"]["env_id"])
+        writer.add_episode({"observation.state": _cat(ep, state), "observation.environment_state": _cat(ep, env_keys),
+                            "action": ep[action_key].astype(np.float32)}, env_id)
     writer.close()
-    peer = {"store": str(args.store), "action_key": action_key,
+    return {"action_key": action_key, "frames": writer.frames,
             "inputs": {"observation.state": state, "observation.environment_state": env_keys},
-            "obs_shapes": {k: [int(np.asarray(first[k]).reshape(len(first[k]), -1).shape[1])] for k in state + env_keys},
+            "obs_shapes": {k: [_cat(first, [k]).shape[1]] for k in state + env_keys},
             "meta": {"gym": store.attrs["gym"], "policy_config": {"lowdim_inputs": state + env_keys},
                      "kind": "lerobot-diffusion"}}
-    (args.out / "meta" / "peer.json").write_text(json.dumps(peer, indent=1))
-    print(f"wrote {args.out}: {store.n_episodes} episodes, {writer.frames} frames, action '{action_key}'")
-    raise SystemExit(0)
-fps = float(store.attrs["env_config"]["control_hz"])
-first = store.episode(0, ["ee_pos", "cube_pose", action_key])
-features = {"observation.state": ("float32", (first["ee_pos"].shape[1],)),
-            "observation.environment_state": ("float32", (4,)),
-            "action": ("float32", (first[action_key].shape[1],))}
-writer = V3Writer(args.out, fps, features, robot_type="franka_panda_pybullet")
-for i in range(store.n_episodes):
-    ep = store.episode(i, ["ee_pos", "cube_pose", action_key])
-    writer.add_episode({"observation.state": ep["ee_pos"].astype(np.float32),
-                        "observation.environment_state": lowdim_feature("cube_pose", ep["cube_pose"]),
-                        "action": ep[action_key].astype(np.float32)}, "push the cube to the target")
-writer.close()
-peer = {"store": str(args.store), "action_key": action_key,
-        "inputs": {"observation.state": "ee_pos",
-                   "observation.environment_state": "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"},
-        "meta": {"env_config": store.attrs["env_config"], "action_mode": store.attrs.get("action_mode"),
-                 "policy_config": {"obs": ["state"]}, "kind": "lerobot-diffusion"}}
-(args.out / "meta" / "peer.json").write_text(json.dumps(peer, indent=1))
-print(f"wrote {args.out}: {store.n_episodes} episodes, {writer.frames} frames, action '{action_key}'")
+
+
+def export_push_cube(store: EpisodeStore, out: Path, action_key: str) -> dict:
+    """A push-cube store: the EE position and the cube features dpkit's tiny state policy sees."""
+    keys = ["ee_pos", "cube_pose", action_key]
+    first = store.episode(0, keys)
+    features = {"observation.state": ("float32", (first["ee_pos"].shape[1],)),
+                "observation.environment_state": ("float32", (4,)),
+                "action": ("float32", (first[action_key].shape[1],))}
+    writer = V3Writer(out, float(store.attrs["env_config"]["control_hz"]), features,
+                      robot_type="franka_panda_pybullet")
+    for i in range(store.n_episodes):
+        ep = store.episode(i, keys)
+        writer.add_episode({"observation.state": ep["ee_pos"].astype(np.float32),
+                            "observation.environment_state": lowdim_feature("cube_pose", ep["cube_pose"]),
+                            "action": ep[action_key].astype(np.float32)}, "push the cube to the target")
+    writer.close()
+    return {"action_key": action_key, "frames": writer.frames,
+            "inputs": {"observation.state": "ee_pos",
+                       "observation.environment_state": "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"},
+            "meta": {"env_config": store.attrs["env_config"], "action_mode": store.attrs.get("action_mode"),
+                     "policy_config": {"obs": ["state"]}, "kind": "lerobot-diffusion"}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("store")
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--checkpoint", default="")
+    ap.add_argument("--state", default="", help="gym store: keys of observation.state (comma-separated)")
+    ap.add_argument("--env-state", default="", help="gym store: keys of observation.environment_state")
+    args = ap.parse_args()
+    store = EpisodeStore.open(args.store)
+    if "gym" in store.attrs:
+        peer = export_gym(store, args.out, [k for k in args.state.split(",") if k],
+                          [k for k in args.env_state.split(",") if k])
+    else:
+        action_key = "action"
+        if args.checkpoint:
+            ckpt = Path(args.checkpoint)
+            ckpt = ckpt / "policy" if (ckpt / "policy").is_dir() else ckpt
+            action_key = json.loads((ckpt / "policy.json").read_text())["policy_config"].get("action_key", "action")
+        peer = export_push_cube(store, args.out, action_key)
+    frames = peer.pop("frames")
+    (args.out / "meta" / "peer.json").write_text(json.dumps({"store": str(args.store), **peer}, indent=1))
+    print(f"wrote {args.out}: {store.n_episodes} episodes, {frames} frames, action '{peer['action_key']}'")
+
+
+if __name__ == "__main__":
+    main()
