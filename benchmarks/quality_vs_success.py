@@ -53,9 +53,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="the experiment folders of the results files (same order): with --split-y, each "
                          "store's success is split by where the cube started (read from k10/<store>/episodes.jsonl)")
     ap.add_argument("--split-y", type=float, default=None)
+    ap.add_argument("--first-episode", type=int, default=0,
+                    help="only the evaluation episodes from this index on: the held-out starts when the "
+                         "evaluation shared the recordings' seed (benchmarks/heldout.py)")
     args = ap.parse_args(argv)
     try:
-        result = study(load(args.results), draws=args.draws)
+        result = study(load(args.results, first_episode=args.first_episode), draws=args.draws)
     except DpkitError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -589,14 +589,14 @@ _QS_LABELS = {"smooth": "`smooth` expert", "grid": "`grid` expert", "smooth-few"
               "grid-shaky3": "`grid`, jitter 3 mm"}
 
 
-def _quality_study(root: Path) -> dict:
-    """quality_vs_success.json, checked against the results files it was computed from."""
+def _quality_study(root: Path, name: str = "quality_vs_success.json") -> dict:
+    """quality_vs_success.json (or another study file), checked against the results files it was computed from."""
     from dpkit.data.quality.study import load, study
-    d = _load(root, "quality_vs_success.json")
-    again = study(load([root / p for p in d["inputs"]]), draws=d["method"]["draws"], seed=d["method"]["seed"])
+    d = _load(root, name)
+    again = study(load([root / p for p in d["inputs"]], first_episode=d["method"].get("first_episode", 0)),
+                  draws=d["method"]["draws"], seed=d["method"]["seed"])
     if json.loads(json.dumps(again)) != {k: d[k] for k in again}:
-        raise SystemExit("error: benchmarks/results/quality_vs_success.json differs from its inputs "
-                         f"(re-run: {d['command']})")
+        raise SystemExit(f"error: benchmarks/results/{name} differs from its inputs (re-run: {d['command']})")
     return d
 
 
@@ -614,9 +614,9 @@ def quality_stores(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def quality_correlations(root: Path) -> str:
+def quality_correlations(root: Path, name: str = "quality_vs_success.json") -> str:
     """docs/data-quality.md: Spearman's rho of each score with success, interval and p."""
-    d = _quality_study(root)
+    d = _quality_study(root, name)
     lines = ["| predictor | ρ (Spearman) | 95 % interval (bootstrap) | permutation p |", "|---|---|---|---|"]
     for key, c in d["correlations"].items():
         label = "number of demonstrations" if key == "episodes" else key.replace("_", " ")
@@ -625,6 +625,29 @@ def quality_correlations(root: Path) -> str:
             continue
         lines.append(f"| {label} | {c['rho']:+.2f} | [{c['ci95'][0]:+.2f}, {c['ci95'][1]:+.2f}] | "
                      f"{_p(c['p_permutation'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def heldout(root: Path) -> str:
+    """docs/evaluation.md: what evaluating on the recordings' seed did to the published tables
+    (benchmarks/heldout.py), each row's published rate checked against its results file."""
+    d = _load(root, "heldout_reanalysis.json")
+    for r in d["rows"]:
+        pol = next(p for p in _load(root, r["file"])["evaluations"][r["evaluation"]]["policies"]
+                   if p["name"] == r["policy"])
+        if pol["successes"] != r["all"]["successes"] or pol["episodes"] != r["all"]["episodes"]:
+            raise SystemExit(f"error: heldout_reanalysis.json differs from {r['file']} ({r['policy']}); "
+                             f"re-run: {d['command']}")
+    lines = ["| results files | rows | episodes on training starts / held out, per evaluation | "
+             "training starts − held out, mean (rows +/−) | published − held out, mean [min, max] |",
+             "|---|---|---|---|---|"]
+    for e in d["by_experiment"]:
+        on, held = e["on_training_starts_per_row"], e["heldout_per_row"]
+        span = (lambda xs: f"{xs[0]}" if len(xs) == 1 else f"{xs[0]}–{xs[-1]}")
+        lines.append(f"| {e['experiment']} ({e['files']} seeds) | {e['rows']} | {span(on)} / {span(held)} | "
+                     f"{e['on_minus_heldout_mean']:+.1f} points ({e['rows_better_on_training_starts']} / "
+                     f"{e['rows_better_heldout']}) | {e['published_minus_heldout_mean']:+.1f} "
+                     f"[{e['published_minus_heldout_min']:+.1f}, {e['published_minus_heldout_max']:+.1f}] |")
     return "\n".join(lines) + "\n"
 
 
@@ -904,7 +927,9 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "engines": engines,
              "vs-lerobot": vs_lerobot,
              "precision": precision,
-             "quality-correlations": quality_correlations}
+             "quality-correlations": quality_correlations,
+             "quality-correlations-heldout": lambda root: quality_correlations(root, "quality_vs_success_heldout.json"),
+             "heldout": heldout}
 
 
 def docs(root: Path) -> list[Path]:

@@ -23,7 +23,7 @@ from dpkit.provenance import versions
 
 FORMAT = "dpkit-experiment-results"
 _KEEP = ("name", "checkpoint", "kind", "steps", "sampler", "episodes", "successes", "success_rate", "ci95",
-         "crashed", "train_seconds", "parameters", "execution", "failure_modes")
+         "crashed", "train_seconds", "parameters", "execution", "failure_modes", "training_starts")
 
 
 def _policy(summary: dict, folder: Path) -> dict:

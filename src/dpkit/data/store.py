@@ -206,6 +206,14 @@ class EpisodeStore:
         except Exception as exc:  # a corrupted chunk: codec errors of many types
             raise DpkitError(f"store {self.path}: cannot read meta/{name}: {first_line(exc)}") from None
 
+    def episode_seeds(self) -> list[int]:
+        """Each episode's reset seed, in episode order (-1 where none was kept); [] when the
+        store keeps none (an imported one). Evaluation episodes with one of these seeds start
+        where a demonstration did (dpkit.eval.heldout)."""
+        if "seed" not in self.meta_keys:
+            return []
+        return [int(s) for s in self.meta("seed")]
+
     def episode_slice(self, i: int) -> slice:
         if not 0 <= i < self.n_episodes:
             raise IndexError(f"episode {i} out of range (0..{self.n_episodes - 1})")

@@ -42,7 +42,10 @@ class EvalConfig:
     # denoising sampler by name, replacing the checkpoint's: ddim | ddim_grid | ddpm | dpmsolver |
     # consistency; empty: the checkpoint's own
     sampler: str = ""
-    seed: int = 0
+    # episode i starts from episode_seed(seed, i); dpkit record's default seed is 0, so the default
+    # here is another: the same seed would start episodes where demonstrations started
+    # (dpkit.eval.heldout, docs/evaluation.md "Held-out starts")
+    seed: int = 1000
     workers: int = 1
     group: int = 8
     variant: str = "checkpoint"     # the checkpoint's env, or push | time-critical

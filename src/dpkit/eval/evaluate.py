@@ -23,6 +23,7 @@ from dpkit.config import DpkitError, load_recipe, save_config
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, env_config_for, make_entries
 from dpkit.eval.episodes import read_episodes
+from dpkit.eval.heldout import warning as heldout_warning
 from dpkit.eval.summary import json_text, summarize, write_summary
 from dpkit.eval.workers import run_groups
 from dpkit.factory import checkpoint_fingerprint   # here since the policy server reports it too
@@ -146,6 +147,9 @@ def evaluate(cfg: EvalConfig) -> dict:
         ordered = [records[i] for i in sorted(records)]
         summary = summarize(entry, ordered, bench, elapsed, env_cfg, cfg)
         summary["checkpoint_fingerprint"] = fp
+        line = heldout_warning(entry.name, cfg.seed, summary["training_starts"])
+        if line:
+            print(line, flush=True)
         if shared:              # the workers' calls answered by one policy (shared_policy)
             summary["shared_policy"] = shared
         summaries.append(summary)

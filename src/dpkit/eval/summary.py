@@ -11,6 +11,7 @@ from pathlib import Path
 from dpkit.envs.config import PushCubeConfig
 from dpkit.eval.config import EvalConfig, Entry
 from dpkit.eval.failures import failure_modes
+from dpkit.eval.heldout import heldout_summary
 from dpkit.eval.seeds import seed_groups
 from dpkit.policy.base import corrects_seam, resolve_device
 from dpkit.policy.checkpoint import sampling_of, size_mb
@@ -57,6 +58,8 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
            {"device": str(resolve_device(cfg.device)), "precision": cfg.precision, "engine": cfg.engine}),
         "episodes": n, "successes": succ, "success_rate": succ / n if n else float("nan"),
         "ci95": [lo, hi], "crashed": sum(1 for r in records if r.get("crashed")),
+        # episodes starting where a demonstration of the policy's store did, and the rest (dpkit.eval.heldout)
+        "training_starts": heldout_summary(records, meta),
         "latency_ms": latency_summary(np.asarray(lat) / 1000.0),
         "latency_batch1_ms": bench or None,
         "mean_batch": mean([b for r in ran for b in r.get("batch", [])]),

@@ -120,7 +120,9 @@ class Trainer:
                 "dataset": {"path": str(cfg.data), "fingerprint": self.data.fingerprint,
                             "episodes": self.store.n_episodes, "steps": self.store.n_steps,
                             "train_episodes": len(self.data.train_episodes),
-                            "val_episodes": len(self.data.val_episodes)},
+                            "val_episodes": len(self.data.val_episodes),
+                            # the starts of its demonstrations: an evaluation on them is not held out
+                            "episode_seeds": self.store.episode_seeds()},
                 "git_commit": git_commit()}
         if self.store.attrs.get("gym"):            # recorded in a gymnasium env: eval defaults to it
             meta["gym"] = self.store.attrs["gym"]

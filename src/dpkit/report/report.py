@@ -324,6 +324,16 @@ def summary(policies: list[dict]) -> list[tuple[str, str]]:
             text += (f"; the fastest is {fastest['name']}, {_chunk_ms(fastest):.1f} ms at "
                      f"{100 * fastest['success_rate']:.1f} % success")
         out.append(("How fast", text + "."))
+    seen = [p for p in policies if (p.get("training_starts") or {}).get("on_training_starts")]
+    if seen:                 # evaluated partly on the starts of the policy's own demonstrations
+        parts = []
+        for p in seen:
+            t = p["training_starts"]
+            rest = (f"{100 * t['heldout_success_rate']:.1f} % on the other {t['heldout_episodes']}"
+                    if t["heldout_episodes"] else "none held out")
+            parts.append(f"{p['name']}: {t['on_training_starts']} of {p['episodes']} episodes, {rest}")
+        out.append(("Held out?", "some episodes start where a training demonstration started (the evaluation's "
+                                 "--seed is the recording's): " + "; ".join(parts) + "."))
     return out
 
 

@@ -44,9 +44,11 @@ def rho_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         return np.where(den > 0, (rx * ry).sum(axis=1) / np.where(den > 0, den, 1.0), np.nan)
 
 
-def load(paths: list[str | Path], score_step: str = "scores", eval_step: str = "k10") -> dict:
+def load(paths: list[str | Path], score_step: str = "scores", eval_step: str = "k10", first_episode: int = 0) -> dict:
     """``{"stores": {name: {scores..., "episodes", "seeds": [{seed, successes, n, episode_success}]}}}``
-    from the results files of one or more training seeds (the same stores in each)."""
+    from the results files of one or more training seeds (the same stores in each).
+    ``first_episode``: only the evaluation episodes from that index on (those no recording
+    attempt started from, when the evaluation shared the recording's seed: benchmarks/heldout.py)."""
     stores: dict[str, dict] = {}
     seeds = []
     for path in paths:
@@ -64,14 +66,18 @@ def load(paths: list[str | Path], score_step: str = "scores", eval_step: str = "
             entry = stores.setdefault(name, {**scores[name], "seeds": []})
             if {k: entry[k] for k in scores[name]} != scores[name]:
                 raise DpkitError(f"{path}: store '{name}' scores differently from the other files")
-            entry["seeds"].append({"seed": seed, "successes": pol["successes"], "episodes": pol["episodes"],
-                                   "episode_success": pol["episode_success"]})
+            outcome = pol["episode_success"][first_episode:]
+            if first_episode and not outcome:
+                raise DpkitError(f"{path}: policy '{name}' has no episode from index {first_episode} on")
+            entry["seeds"].append({"seed": seed, "successes": outcome.count("1") if first_episode else pol["successes"],
+                                   "episodes": len(outcome) if first_episode else pol["episodes"],
+                                   "episode_success": outcome})
     if len(set(seeds)) != len(seeds):
         raise DpkitError(f"two results files of one training seed: {seeds}")
     for name, entry in stores.items():
         if len(entry["seeds"]) != len(paths):
             raise DpkitError(f"store '{name}' is not in every results file")
-    return {"stores": stores, "training_seeds": seeds}
+    return {"stores": stores, "training_seeds": seeds, "first_episode": first_episode}
 
 
 def study(data: dict, draws: int = 10_000, seed: int = 0) -> dict:
@@ -111,7 +117,9 @@ def study(data: dict, draws: int = 10_000, seed: int = 0) -> dict:
         ci = [float(np.quantile(b, 0.025)), float(np.quantile(b, 0.975))] if b.size else None
         corr[key] = {"rho": rho if np.isfinite(rho) else None, "ci95": ci, "p_permutation": p, "stores": k}
     return {"training_seeds": data["training_seeds"], "stores": table, "correlations": corr,
-            "method": {"draws": draws, "seed": seed, "rho": "Spearman, scores vs mean success over training seeds",
+            "method": {"draws": draws, "seed": seed,
+                       **({"first_episode": data["first_episode"]} if data.get("first_episode") else {}),
+                       "rho": "Spearman, scores vs mean success over training seeds",
                        "ci95": "bootstrap: stores resampled, each one's success redrawn from its episodes",
                        "p": "two-sided permutation of the mean successes"}}
 
