@@ -158,6 +158,20 @@ def test_action_space_recipe_trains_both_action_keys_on_one_relative_recording()
 
 
 
+def test_quickstart_expert_is_scripted_and_matches_its_store(tmp_path, tiny_store):
+    import shutil
+    from dpkit.config import DpkitError
+    from dpkit.quickstart import QuickstartConfig, quickstart
+    assert QuickstartConfig().expert == "grid"
+    with pytest.raises(DpkitError, match="scripted expert"):
+        QuickstartConfig(expert="teleop-mouse").validate()
+    out = tmp_path / "qs"
+    out.mkdir()
+    shutil.copytree(tiny_store, out / "demos.zarr")          # recorded by the smooth expert
+    with pytest.raises(DpkitError, match="another expert"):
+        quickstart(QuickstartConfig(out=str(out), expert="grid", progress=False))
+
+
 @pytest.mark.slow
 def test_quickstart_runs_the_whole_chain_small(tmp_path, capsys):
     out = tmp_path / "qs"

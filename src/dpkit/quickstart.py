@@ -1,6 +1,6 @@
 """``dpkit quickstart``: the whole chain on a small default, on a CPU in minutes.
 
-record (smooth expert, state observations) -> train (tiny preset) -> distill (to one
+record (the grid expert by default, state observations) -> train (tiny preset) -> distill (to one
 step) -> evaluate (teacher at K = 10, student at its step count, same seeded
 episodes; the first ``videos`` episodes of teacher and student filmed) -> HTML report,
 with those videos. Every stage writes its usual outputs under ``--out``.
@@ -22,6 +22,9 @@ class QuickstartConfig:
 
     out: str = "quickstart"
     demos: int = 100
+    # the scripted expert of the demonstrations: grid trains the better policy at this budget
+    # (docs/policy.md, "The quickstart's expert": +20 points over smooth, 3 training seeds)
+    expert: str = "grid"
     train_steps: int = 3000
     distill_method: str = "progressive"
     distill_steps_per_stage: int = 250
@@ -37,12 +40,17 @@ class QuickstartConfig:
     def validate(self) -> None:
         if self.demos < 2 or self.train_steps < 1 or self.episodes < 1 or self.videos < 0:
             raise DpkitError("demos >= 2, train_steps >= 1, episodes >= 1 and videos >= 0 are needed")
+        from dpkit.record.recorder import SCRIPTED
+        if self.expert not in SCRIPTED:
+            raise DpkitError(f"--expert {self.expert!r}: the quickstart records with a scripted expert "
+                             f"({', '.join(SCRIPTED)})")
         from dpkit.policy.base import resolve_device
         resolve_device(self.device)
 
 
 def quickstart(cfg: QuickstartConfig) -> dict:
     from dpkit.config import merge
+    from dpkit.data.store import EpisodeStore
     from dpkit.distill.config import DistillConfig
     from dpkit.distill.run import distill
     from dpkit.eval.config import EvalConfig
@@ -61,10 +69,13 @@ def quickstart(cfg: QuickstartConfig) -> dict:
         print(f"\n== {name}", flush=True)
         return time.perf_counter()
 
-    t = stage(f"record {cfg.demos} smooth demonstrations")
+    t = stage(f"record {cfg.demos} {cfg.expert} demonstrations")
     data = out / "demos.zarr"
+    if data.exists() and EpisodeStore.open(data).attrs.get("recordings", [{}])[0].get("expert", cfg.expert) != cfg.expert:
+        raise DpkitError(f"{data} holds demonstrations of another expert than --expert {cfg.expert}; "
+                         f"use another --out")
     if not data.exists():
-        s = record(RecordConfig(out=str(data), expert="smooth", episodes=cfg.demos, seed=cfg.seed,
+        s = record(RecordConfig(out=str(data), expert=cfg.expert, episodes=cfg.demos, seed=cfg.seed,
                                 workers=cfg.workers, progress=cfg.progress))
         print(f"expert success {s['successes']}/{s['attempts']}")
     times["record_s"] = time.perf_counter() - t
