@@ -632,8 +632,9 @@ def heldout(root: Path) -> str:
     """docs/evaluation.md: what evaluating on the recordings' seed did to the published tables
     (benchmarks/heldout.py), each row's published rate checked against its results file."""
     d = _load(root, "heldout_reanalysis.json")
+    files = {f: _load(root, f) for f in {r["file"] for r in d["rows"]}}       # each file once, not per row
     for r in d["rows"]:
-        pol = next(p for p in _load(root, r["file"])["evaluations"][r["evaluation"]]["policies"]
+        pol = next(p for p in files[r["file"]]["evaluations"][r["evaluation"]]["policies"]
                    if p["name"] == r["policy"])
         if pol["successes"] != r["all"]["successes"] or pol["episodes"] != r["all"]["episodes"]:
             raise SystemExit(f"error: heldout_reanalysis.json differs from {r['file']} ({r['policy']}); "

@@ -32,6 +32,10 @@ def test_unknown_without_seeds_or_store(tmp_path):
     s = heldout_summary(_records([1], [True]), {"dataset": {"path": str(tmp_path / "gone.zarr")}})
     assert s == {"known": False, "why": "no episode seeds in policy.json and its store is not found"}
     assert warning("p", 0, s) is None
+    # an imported store keeps none: policy.json holds [] (or only -1), which is unknown, not "none seen"
+    for kept in ([], [-1, -1]):
+        s = heldout_summary(_records([1], [True]), {"dataset": {"episode_seeds": kept}})
+        assert s == {"known": False, "why": "the policy's store keeps no episode seeds"}
 
 
 def test_training_writes_the_store_seeds_and_eval_reports_the_overlap(tiny_policy, tmp_path, capsys):

@@ -71,7 +71,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
 
     t = stage(f"record {cfg.demos} {cfg.expert} demonstrations")
     data = out / "demos.zarr"
-    if data.exists() and EpisodeStore.open(data).attrs.get("recordings", [{}])[0].get("expert", cfg.expert) != cfg.expert:
+    recorded = (EpisodeStore.open(data).attrs.get("recordings") or [{}])[0] if data.exists() else {}
+    if recorded.get("expert", cfg.expert) != cfg.expert:
         raise DpkitError(f"{data} holds demonstrations of another expert than --expert {cfg.expert}; "
                          f"use another --out")
     if not data.exists():

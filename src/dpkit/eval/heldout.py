@@ -20,25 +20,29 @@ def training_seeds(meta: dict) -> tuple[set[int] | None, str]:
     """(episode seeds of the policy's store, where they came from); (None, why) when unknown.
 
     Every episode of the store counts (the validation episodes too): a start the
-    policy's data holds a demonstration of is not a held-out start."""
+    policy's data holds a demonstration of is not a held-out start. A store that keeps
+    no seeds (an imported one; -1 marks an episode without) gives unknown, wherever
+    the seeds were read from."""
     ds = meta.get("dataset") or {}
     if isinstance(ds.get("episode_seeds"), list):
-        return {int(s) for s in ds["episode_seeds"] if int(s) >= 0}, "policy.json"
-    path = ds.get("path")
-    if not path or not Path(path).exists():
-        return None, "no episode seeds in policy.json and its store is not found"
-    try:
-        from dpkit.data.store import EpisodeStore
-        from dpkit.policy.dataset import fingerprint
-        store = EpisodeStore.open(path)
-        if ds.get("fingerprint") and fingerprint(store) != ds["fingerprint"]:
-            return None, f"the store {path} changed since the training"
-        seeds = store.episode_seeds()
-        if not seeds:
-            return None, f"the store {path} keeps no episode seeds"
-        return {s for s in seeds if s >= 0}, "store"
-    except Exception as exc:            # an unreadable store: report unknown, never fail the evaluation
-        return None, f"cannot read the store {path}: {type(exc).__name__}"
+        seeds, source = [int(s) for s in ds["episode_seeds"]], "policy.json"
+    else:
+        path = ds.get("path")
+        if not path or not Path(path).exists():
+            return None, "no episode seeds in policy.json and its store is not found"
+        try:
+            from dpkit.data.store import EpisodeStore
+            from dpkit.policy.dataset import fingerprint
+            store = EpisodeStore.open(path)
+            if ds.get("fingerprint") and fingerprint(store) != ds["fingerprint"]:
+                return None, f"the store {path} changed since the training"
+            seeds, source = store.episode_seeds(), "store"
+        except Exception as exc:            # an unreadable store: report unknown, never fail the evaluation
+            return None, f"cannot read the store {path}: {type(exc).__name__}"
+    kept = {s for s in seeds if s >= 0}
+    if not kept:
+        return None, "the policy's store keeps no episode seeds"
+    return kept, source
 
 
 def heldout_summary(records: list[dict], meta: dict) -> dict:
