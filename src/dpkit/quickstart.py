@@ -27,7 +27,9 @@ class QuickstartConfig:
     expert: str = "grid"
     train_steps: int = 3000
     distill_method: str = "progressive"
-    distill_steps_per_stage: int = 250
+    # iterations a stage (the first stage twice as many): 60 keeps 95 % of the teacher as 250 kept
+    # 94 %, in a fifth of the time (docs/distillation.md, "The quickstart's student": 3 training seeds)
+    distill_steps_per_stage: int = 60
     episodes: int = 50
     videos: int = 1                 # episode videos of the teacher (K=10) and the student, in the report
     seed: int = 0
