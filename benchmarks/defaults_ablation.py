@@ -59,6 +59,9 @@ def main(argv: list[str] | None = None) -> dict:
                "spread": max(rates.values()) - min(rates.values()),
                "pooled": {"successes": succ, "episodes": n, "ci95": list(wilson_interval(succ, n))},
                "train_seconds": {s: r["summary"].get("train_seconds") for s, r in sorted(seeds.items())}}
+        distill_s = {s: (r["summary"].get("distillation") or {}).get("seconds") for s, r in sorted(seeds.items())}
+        if any(v is not None for v in distill_s.values()):     # a student: what its distillation took
+            row["distill_seconds"] = distill_s
         if variant != args.baseline:
             shared = sorted(set(seeds) & set(runs[args.baseline]))
             a = {(s, *k): v for s in shared for k, v in seeds[s]["episodes"].items()}
