@@ -62,6 +62,9 @@ def main(argv: list[str] | None = None) -> dict:
         distill_s = {s: (r["summary"].get("distillation") or {}).get("seconds") for s, r in sorted(seeds.items())}
         if any(v is not None for v in distill_s.values()):     # a student: what its distillation took
             row["distill_seconds"] = distill_s
+        modes = {s: (r["summary"].get("failure_modes") or {}).get("counts") for s, r in sorted(seeds.items())}
+        if all(modes.values()):                                # where and why the episodes failed, per seed
+            row["failure_modes"] = modes
         if variant != args.baseline:
             shared = sorted(set(seeds) & set(runs[args.baseline]))
             a = {(s, *k): v for s in shared for k, v in seeds[s]["episodes"].items()}
