@@ -30,6 +30,9 @@ class QuickstartConfig:
     # iterations a stage (the first stage twice as many): 60 keeps 95 % of the teacher as 250 kept
     # 94 %, in a fifth of the time (docs/distillation.md, "The quickstart's student": 3 training seeds)
     distill_steps_per_stage: int = 60
+    # the chain starts from the teacher at 4 steps (4 -> 2 -> 1): 75.3 % against 70.0 % from 16 steps
+    # (paired p = 0.007, 3 teachers), in 25 s; the x0 teacher itself reaches 77.7 % at one step
+    distill_start_steps: int = 4
     episodes: int = 50
     videos: int = 1                 # episode videos of the teacher (K=10) and the student, in the report
     seed: int = 0
@@ -99,7 +102,8 @@ def quickstart(cfg: QuickstartConfig) -> dict:
     t = stage(f"distill to one step ({cfg.distill_method})")
     student = out / "student"
     dcfg = from_dict(DistillConfig, merge({"teacher": str(run), "out": str(student), "method": cfg.distill_method,
-                                           "steps_per_stage": cfg.distill_steps_per_stage, "seed": cfg.seed,
+                                           "steps_per_stage": cfg.distill_steps_per_stage,
+                                           "start_steps": cfg.distill_start_steps, "seed": cfg.seed,
                                            "device": cfg.device, "progress": cfg.progress, "overwrite": True}, cfg.distill_overrides))
     if not (student / "policy" / "policy.json").exists():        # its own unfinished one is replaced
         distill(dcfg)
