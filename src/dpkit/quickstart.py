@@ -27,11 +27,10 @@ class QuickstartConfig:
     expert: str = "grid"
     train_steps: int = 3000
     distill_method: str = "progressive"
-    # iterations a stage (the first stage twice as many): 60 keeps 95 % of the teacher as 250 kept
-    # 94 %, in a fifth of the time (docs/distillation.md, "The quickstart's student": 3 training seeds)
+    # progressive 4 -> 2 -> 1 at 60 iterations a stage (the first twice): its students 75.3 % against
+    # 69.0 % for the former 16 -> 1 at 250, in 25 s instead of ~200 s (docs/distillation.md, "The
+    # quickstart's distillation budget": 3 teachers, 200 episodes each)
     distill_steps_per_stage: int = 60
-    # the chain starts from the teacher at 4 steps (4 -> 2 -> 1): 75.3 % against 70.0 % from 16 steps
-    # (paired p = 0.007, 3 teachers), in 25 s; the x0 teacher itself reaches 77.7 % at one step
     distill_start_steps: int = 4
     episodes: int = 50
     videos: int = 1                 # episode videos of the teacher (K=10) and the student, in the report
