@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -135,3 +136,24 @@ def test_bad_requests_to_a_foreign_policy_get_error_replies():
         c.close()
     finally:
         s.close()
+
+
+class Sleeping(TowardsTarget):
+    def predict_chunk(self, obs, steps=None, generators=None):
+        time.sleep(0.03)
+        return super().predict_chunk(obs, steps, generators)
+
+
+def test_replies_carry_the_servers_own_time_for_the_policy_call():
+    # the adapter's overhead on the same call = round trip - server_ms (benchmarks/peer/latency.py)
+    serving = Serving(Sleeping(), _meta())
+    try:
+        with RemotePolicy(serving.address) as remote:
+            obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
+            assert remote.last_server_ms is None
+            t = time.perf_counter()
+            remote.predict_chunk(obs, steps=1)
+            round_trip = 1000 * (time.perf_counter() - t)
+            assert 30.0 <= remote.last_server_ms <= round_trip
+    finally:
+        serving.close()

@@ -98,6 +98,9 @@ def test_waiting_requests_are_answered_in_one_call_each_row_with_its_own_noise(c
     assert not heads["bad"][0]["ok"] and "cube_pose" in heads["bad"][0]["error"]
     # a, b and d (steps 2) in one call of 6 rows; c alone
     assert sorted(counting.rows) == [2, 6] and server.gathered_rows == [6] and server.calls == 2
+    # the gathered requests report the time of their one shared call
+    assert heads["a"][0]["server_ms"] == heads["b"][0]["server_ms"] == heads["d"][0]["server_ms"] > 0
+    assert heads["c"][0]["server_ms"] > 0
     assert server.requests == 5
 
 

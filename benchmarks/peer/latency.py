@@ -6,7 +6,10 @@ All on 1 thread, one after another (nothing else should run). dpkit: ``load_poli
 .predict_chunk`` at K = 10 and 1. LeRobot in-process: ``lerobot_server.py --time`` in
 LeRobot's venv (the adapter's policy object, no socket). LeRobot remote: the same policy
 served by ``lerobot_server.py`` and called with dpkit's ``RemotePolicy`` (generator states
-travel, as in ``dpkit eval --remote``). The adapter's overhead = median(remote) - median(in-process).
+travel, as in ``dpkit eval --remote``). The adapter's overhead = median(remote) - median(in-process)
+(two processes, two moments), and on the same calls: the median of (round trip - the server's own
+time for the policy call, the reply's ``server_ms``), which does not depend on how fast the
+network ran in either process.
 """
 
 import argparse
@@ -42,12 +45,16 @@ else:
     obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
 
 
-def timed(fn, k):
-    times = []
+def timed(fn, k, served=None):
+    times, overheads = [], []
     for i in range(args.calls + 10):
         t = time.perf_counter()
         fn(obs, steps=k, generators=[torch.Generator().manual_seed(i)])
         times.append(1000 * (time.perf_counter() - t))
+        if served is not None:
+            overheads.append(times[-1] - served.last_server_ms)
+    if served is not None:
+        return float(np.median(times[10:])), float(np.median(overheads[10:]))
     return float(np.median(times[10:]))
 
 
@@ -66,7 +73,9 @@ try:
         if line.startswith("serving"):
             break
     with RemotePolicy(f"127.0.0.1:{args.port}") as remote:
-        out["lerobot_remote_ms"] = {str(k): timed(remote.predict_chunk, k) for k in (10, 1)}
+        both = {str(k): timed(remote.predict_chunk, k, served=remote) for k in (10, 1)}
+        out["lerobot_remote_ms"] = {k: v[0] for k, v in both.items()}
+        out["adapter_overhead_same_calls_ms"] = {k: v[1] for k, v in both.items()}
 finally:
     server.terminate()
     server.wait(10)

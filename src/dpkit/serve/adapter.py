@@ -190,11 +190,13 @@ class PolicyServer:
         obs = {k: np.concatenate([j["obs"][k] for j in jobs]) for k in jobs[0]["obs"]}
         gens = None if jobs[0]["gens"] is None else [g for j in jobs for g in j["gens"]]
         total = sum(j["rows"] for j in jobs)
+        t0 = time.perf_counter()
         try:
             actions = np.asarray(self.policy.predict_chunk(obs, steps=jobs[0]["steps"], generators=gens),
                                  dtype=np.float32)
         except Exception:  # noqa: BLE001 - answered one by one: each request gets its own error
             return None
+        server_ms = 1000.0 * (time.perf_counter() - t0)
         if actions.shape != (total, self.policy.horizon, self.policy.action_dim):
             return None
         self.calls += 1
@@ -208,7 +210,7 @@ class PolicyServer:
                 out["rng_state"] = np.stack([g.get_state().numpy() for g in j["gens"]])
             # per-row info (an adaptive policy's steps, criticality...) goes to its own rows
             part = {k: (v[start:stop] if isinstance(v, list) and len(v) == total else v) for k, v in info.items()}
-            head = {"type": "predict", "info": part, "ok": True, "protocol": PROTOCOL}
+            head = {"type": "predict", "info": part, "server_ms": server_ms, "ok": True, "protocol": PROTOCOL}
             if "id" in j["header"]:
                 head["id"] = j["header"]["id"]
             self.requests += 1
@@ -340,6 +342,7 @@ class PolicyServer:
     def _predict(self, header: dict, arrays: dict[str, np.ndarray]) -> tuple[dict, dict[str, np.ndarray]]:
         obs, batch, steps, gens = self._request(header, arrays)
         policy = self.policy
+        t0 = time.perf_counter()
         try:
             actions = policy.predict_chunk(obs, steps=steps, generators=gens)
             self.calls += 1
@@ -347,12 +350,13 @@ class PolicyServer:
             text = str(exc).strip().splitlines()
             raise ProtocolError("predict_failed", f"{type(exc).__name__}: {text[0] if text else ''}") from None
         actions = np.asarray(actions, dtype=np.float32)
+        server_ms = 1000.0 * (time.perf_counter() - t0)
         if actions.shape != (batch, policy.horizon, policy.action_dim):
             raise ProtocolError("internal", f"the policy gave actions of shape {list(actions.shape)}")
         out = {"actions": actions}
         if "rng_state" in arrays:
             out["rng_state"] = np.stack([g.get_state().numpy() for g in gens])
-        return {"type": "predict", "info": getattr(policy, "last_info", {}) or {}}, out
+        return {"type": "predict", "info": getattr(policy, "last_info", {}) or {}, "server_ms": server_ms}, out
 
 
 def _split(frames: list[bytes]) -> tuple[list[bytes], list[bytes]] | None:

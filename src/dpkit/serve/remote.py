@@ -119,6 +119,7 @@ class RemotePolicy(Policy):
         self.sampler = d.get("sampler")
         self.noise = noise if self.hello.get("rng_state_bytes") == rng_state_bytes() else "seed"
         self.last_info: dict = {}
+        self.last_server_ms: float | None = None
         self.reset()
 
     def predict_chunk(self, obs_batch: dict[str, np.ndarray], steps: int | None = None,
@@ -147,6 +148,8 @@ class RemotePolicy(Policy):
             for g, s in zip(generators, states):
                 g.set_state(torch.from_numpy(s))
         self.last_info = head.get("info") or {}
+        ms = head.get("server_ms")      # the server's own time for the policy call (optional field)
+        self.last_server_ms = float(ms) if isinstance(ms, (int, float)) and not isinstance(ms, bool) else None
         return actions
 
     def close(self) -> None:
