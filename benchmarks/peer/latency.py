@@ -24,6 +24,7 @@ import torch
 
 from dpkit.factory import load_policy
 from dpkit.serve.remote import RemotePolicy
+from peer_meta import obs_shapes, read_peer  # this folder
 
 ap = argparse.ArgumentParser()
 ap.add_argument("dpkit_ckpt")
@@ -38,11 +39,8 @@ here = Path(__file__).resolve().parent
 lr_python = os.environ.get("LEROBOT_PYTHON", "/work/lerobot-venv/bin/python")
 ckpt = args.lerobot_run / "checkpoints" / "last" / "pretrained_model"
 env = {**os.environ, "PYTHONPATH": str(here.parents[1] / "src")}
-peer = json.loads((Path(args.dataset) / "meta" / "peer.json").read_text())
-if "gym" in peer["meta"]:           # a record-gym store: its keys and sizes (benchmarks/peer/export_store.py)
-    obs = {k: np.full((1, 2, *shape), 0.3, np.float32) for k, shape in peer["obs_shapes"].items()}
-else:
-    obs = {"ee_pos": np.full((1, 2, 2), 0.4, np.float32), "cube_pose": np.full((1, 2, 3), 0.3, np.float32)}
+obs = {k: np.full((1, 2, *shape), 0.4 if k == "ee_pos" else 0.3, np.float32)
+       for k, shape in obs_shapes(read_peer(args.dataset)).items()}
 
 
 def timed(fn, k, served=None):

@@ -36,6 +36,7 @@ from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
 
 from dpkit.policy.features import lowdim_feature  # noqa: E402
 from dpkit.serve.adapter import description, serve_policy  # noqa: E402
+from peer_meta import is_gym, obs_shapes, read_peer  # noqa: E402  (this folder)
 
 
 def env_state(cube_pose) -> np.ndarray:
@@ -103,10 +104,9 @@ def main():
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    peer = json.loads((args.dataset / "meta" / "peer.json").read_text())
-    gym = "gym" in peer["meta"]
-    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if gym else None)
-    shapes = peer["obs_shapes"] if gym else {"ee_pos": [2], "cube_pose": [3]}
+    peer = read_peer(args.dataset)
+    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if is_gym(peer) else None)
+    shapes = obs_shapes(peer)
     zeros = {k: np.zeros((1, policy.n_obs_steps, *v), np.float32) for k, v in shapes.items()}
     weights = args.checkpoint / "model.safetensors"
     fp = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] + f"-ddim{args.steps}"
