@@ -202,3 +202,28 @@ def test_same_command_and_seed_give_the_same_weights(stores, tmp_path, threads):
         runs.append(out)
     for rel in ("policy/policy.safetensors", "train_state/state.safetensors"):
         assert (runs[0] / rel).read_bytes() == (runs[1] / rel).read_bytes(), rel
+
+
+@pytest.mark.slow
+def test_compiled_training_keeps_the_weights_names_and_the_losses(stores, tmp_path):
+    """--train.compile true compiles in place: the checkpoint has the eager run's keys (so it
+    loads and resumes as any other), and the losses follow the eager ones up to rounding."""
+    runs = {}
+    for name, flag in (("eager", "false"), ("compiled", "true")):
+        out = tmp_path / name
+        subprocess.run([sys.executable, "-m", "dpkit", "train", "--data", str(stores[0]), "--out", str(out),
+                        "--train.steps", "6", "--train.ckpt_every", "6", "--train.val_every", "1000",
+                        "--train.threads", "2", "--train.compile", flag, *SMALL], check=True, capture_output=True)
+        runs[name] = out
+    from safetensors import safe_open
+    keys = {}
+    for name, out in runs.items():
+        with safe_open(str(out / "policy" / "policy.safetensors"), "pt") as f:
+            keys[name] = sorted(f.keys())
+    assert keys["compiled"] == keys["eager"] and not any("_orig_mod" in k for k in keys["eager"])
+    losses = {n: [json.loads(ln)["loss"] for ln in (o / "losses.jsonl").read_text().splitlines()]
+              for n, o in runs.items()}
+    assert len(losses["compiled"]) == len(losses["eager"]) == 6
+    assert np.allclose(losses["compiled"], losses["eager"], rtol=1e-3, atol=1e-5), losses
+    policy = load_policy(runs["compiled"] / "policy")        # an ordinary eager policy
+    assert policy.n_action_steps > 0

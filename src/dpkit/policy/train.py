@@ -129,6 +129,10 @@ class Trainer:
         self.policy = DiffusionPolicy.build(cfg.policy, self.data.lowdim_dim, self.data.action_dim,
                                             self.data.normalizer, meta)
         self.model = self.policy.model
+        if loop.compile:
+            # In place (nn.Module.compile): the state dict keeps its keys; compiled on the first step.
+            self.model.encoder.compile()
+            self.model.unet.compile()
         self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=loop.lr, betas=tuple(loop.betas),
                                            weight_decay=loop.weight_decay, foreach=loop.foreach)
         self.lr_schedule = get_scheduler("cosine", self.optimizer, num_warmup_steps=loop.warmup_steps,

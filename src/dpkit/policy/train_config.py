@@ -37,6 +37,10 @@ class LoopConfig:
     # call per tensor. Measured on 2 CPU cores: x0.99-1.05 for tiny state, x1.00 for tiny
     # RGB (benchmarks/results/train_throughput.json), so off: the loop stays as it was.
     foreach: bool = False
+    # The encoder and the U-Net through torch.compile, in place (the weights' names, so the
+    # checkpoints and exact resume, stay as they are). Off by default: docs/policy.md, "Training
+    # throughput" has what it gains and costs here.
+    compile: bool = False
 
     def validate(self) -> None:
         """The values alone (pure: reads nothing, changes nothing); one line per mistake."""
