@@ -60,19 +60,22 @@ def _load(root: Path, name: str) -> dict:
     return json.loads(path.read_text())
 
 
-def ablation(name: str):
-    """The table of a benchmarks/defaults_ablation.py results file."""
-    return lambda root: _ablation(_load(root, name))
+def ablation(name: str, times: bool = False):
+    """The table of a benchmarks/defaults_ablation.py results file (``times``: with each
+    seed's training seconds)."""
+    return lambda root: _ablation(_load(root, name), times)
 
 
-def _ablation(d: dict) -> str:
+def _ablation(d: dict, times: bool = False) -> str:
     lines = ["| variant | seeds | success per seed | mean ± sd | pooled [95 % CI] | "
-             f"vs {d['baseline']} (McNemar p) |", "|---|---|---|---|---|---|"]
+             f"vs {d['baseline']} (McNemar p) |" + (" training per seed [s] |" if times else ""),
+             "|---|---|---|---|---|---|" + ("---|" if times else "")]
     for r in d["rows"]:
         vs = r.get("vs_baseline")
         cmp = f"+{vs['a_only']} / −{vs['b_only']}, p = {_p(vs['p_value'])}" if vs else "—"
+        secs = ", ".join("—" if v is None else f"{v:.0f}" for v in r.get("train_seconds", {}).values())
         lines.append(f"| {r['variant']} | {len(r['seeds'])} | {', '.join(_pct(v) for v in r['per_seed'].values())} "
-                     f"| {_mean_sd(r)} | {_ci(r['pooled'])} | {cmp} |")
+                     f"| {_mean_sd(r)} | {_ci(r['pooled'])} | {cmp} |" + (f" {secs} |" if times else ""))
     return "\n".join(lines) + "\n"
 
 
@@ -919,6 +922,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "peer-lerobot-lander": peer("peer_lerobot_lander.json", "peer_latency_lander.json",
                                          "dpkit default (tiny, x0)"),
              "state-goal": state_goal,
+             "state-goal-screen": ablation("state_goal_screen.json", times=True),
              "cube-size": cube_size,
              "distill-rgb": distill_rgb,
              "colour-shift-3seed": colour_shift,
