@@ -44,6 +44,8 @@ obs = {k: np.full((1, 2, *shape), 0.4 if k == "ee_pos" else 0.3, np.float32)
 
 
 def timed(fn, k, served=None):
+    """Median ms per call after 10 warm-up calls, and (with ``served``, a RemotePolicy) the
+    median of (round trip - the reply's server_ms) over the same calls, else None."""
     times, overheads = [], []
     for i in range(args.calls + 10):
         t = time.perf_counter()
@@ -51,14 +53,12 @@ def timed(fn, k, served=None):
         times.append(1000 * (time.perf_counter() - t))
         if served is not None:
             overheads.append(times[-1] - served.last_server_ms)
-    if served is not None:
-        return float(np.median(times[10:])), float(np.median(overheads[10:]))
-    return float(np.median(times[10:]))
+    return float(np.median(times[10:])), (float(np.median(overheads[10:])) if overheads else None)
 
 
 out = {"calls": args.calls, "threads": 1, "batch": 1}
 policy = load_policy(args.dpkit_ckpt)
-out["dpkit_in_process_ms"] = {str(k): timed(policy.predict_chunk, k) for k in (10, 1)}
+out["dpkit_in_process_ms"] = {str(k): timed(policy.predict_chunk, k)[0] for k in (10, 1)}
 direct = subprocess.run([lr_python, str(here / "lerobot_server.py"), str(ckpt), "--dataset", args.dataset,
                          "--threads", "1", "--time", str(args.calls)], capture_output=True, text=True, env=env,
                         check=True)

@@ -185,18 +185,22 @@ class PolicyServer:
         return {"envelope": envelope, "header": header, "arrays": arrays, "obs": obs, "rows": rows,
                 "steps": steps, "gens": gens, "key": key}
 
+    def _call(self, obs: dict[str, np.ndarray], steps, gens):
+        """The policy's actions for one call, and the call's wall-clock time in ms (``server_ms``)."""
+        t0 = time.perf_counter()
+        actions = self.policy.predict_chunk(obs, steps=steps, generators=gens)
+        return actions, 1000.0 * (time.perf_counter() - t0)
+
     def _predict_together(self, jobs: list[dict]) -> list[list[bytes]] | None:
         """One policy call for several requests; their replies, or None when it fails."""
         obs = {k: np.concatenate([j["obs"][k] for j in jobs]) for k in jobs[0]["obs"]}
         gens = None if jobs[0]["gens"] is None else [g for j in jobs for g in j["gens"]]
         total = sum(j["rows"] for j in jobs)
-        t0 = time.perf_counter()
         try:
-            actions = np.asarray(self.policy.predict_chunk(obs, steps=jobs[0]["steps"], generators=gens),
-                                 dtype=np.float32)
+            actions, server_ms = self._call(obs, jobs[0]["steps"], gens)
+            actions = np.asarray(actions, dtype=np.float32)
         except Exception:  # noqa: BLE001 - answered one by one: each request gets its own error
             return None
-        server_ms = 1000.0 * (time.perf_counter() - t0)
         if actions.shape != (total, self.policy.horizon, self.policy.action_dim):
             return None
         self.calls += 1
@@ -342,15 +346,13 @@ class PolicyServer:
     def _predict(self, header: dict, arrays: dict[str, np.ndarray]) -> tuple[dict, dict[str, np.ndarray]]:
         obs, batch, steps, gens = self._request(header, arrays)
         policy = self.policy
-        t0 = time.perf_counter()
         try:
-            actions = policy.predict_chunk(obs, steps=steps, generators=gens)
+            actions, server_ms = self._call(obs, steps, gens)
             self.calls += 1
         except Exception as exc:  # noqa: BLE001 - the policy refused these inputs: one line to the client
             text = str(exc).strip().splitlines()
             raise ProtocolError("predict_failed", f"{type(exc).__name__}: {text[0] if text else ''}") from None
         actions = np.asarray(actions, dtype=np.float32)
-        server_ms = 1000.0 * (time.perf_counter() - t0)
         if actions.shape != (batch, policy.horizon, policy.action_dim):
             raise ProtocolError("internal", f"the policy gave actions of shape {list(actions.shape)}")
         out = {"actions": actions}
