@@ -9,8 +9,10 @@ server runs in a subprocess (``dpkit serve --threads T``), the client is a
 :class:`~dpkit.serve.remote.RemotePolicy` sending the generator state (``rng_state``,
 as ``dpkit eval --remote`` does). Remote and local calls alternate, each with a fresh
 seeded generator, and the same observation; overhead = median(remote) - median(local)
-in ms, and the median of the per-round differences. A ``ping`` round trip (no policy
-work) is timed too. The goal: overhead <= 1 ms.
+in ms, and the median of the per-round differences. The reply's own ``server_ms`` (the
+server's time for the policy call) gives the overhead on the same calls too: median(remote
+round trip - server_ms), free of the noise between two different calls. A ``ping`` round
+trip (no policy work) is timed too. The goal: overhead <= 1 ms.
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ def main() -> None:
         fns = {"local": lambda g: local.predict_chunk(obs, steps=args.steps, generators=g),
                "remote": lambda g: remote.predict_chunk(obs, steps=args.steps, generators=g)}
         times: dict[str, list[float]] = {"local": [], "remote": [], "ping": []}
+        same_calls: list[float] = []   # remote round trip - the server's own time for that call
         for i in range(args.calls + 20):
             for name, fn in fns.items():
                 g = [torch.Generator().manual_seed(i)]
@@ -84,6 +87,8 @@ def main() -> None:
                 fn(g)
                 if i >= 20:
                     times[name].append(time.perf_counter() - t)
+                    if name == "remote" and remote.last_server_ms is not None:
+                        same_calls.append(times[name][-1] - remote.last_server_ms / 1000)
             t = time.perf_counter()
             remote.client.request({"type": "ping"})
             if i >= 20:
@@ -100,6 +105,7 @@ def main() -> None:
         "calls": args.calls, "steps": args.steps, "threads": args.threads, "sampler": local.sampler,
         "local_ms": round(ms["local"], 4), "remote_ms": round(ms["remote"], 4),
         "overhead_ms": round(ms["remote"] - ms["local"], 4), "overhead_paired_median_ms": round(paired, 4),
+        "overhead_same_calls_ms": round(1000 * statistics.median(same_calls), 4) if same_calls else None,
         "ping_rtt_ms": round(ms["ping"], 4),
         "p90_ms": {k: round(1000 * float(np.percentile(v, 90)), 4) for k, v in times.items()},
         "goal_overhead_ms": 1.0, "meets_goal": (ms["remote"] - ms["local"]) <= 1.0,
