@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from dpkit.eval.video import EpisodeVideos, VideoSpec, _pick, overlay, read_frames, write_mp4
+from dpkit.eval.video import EpisodeVideos, VideoSpec, overlay, pick_frames, read_frames, write_mp4
 from dpkit.policy.base import Policy
 
 
@@ -21,7 +21,7 @@ def test_mp4_has_every_frame_and_decodes(tmp_path):
     assert len(back) == 5 and back[0].shape == (64, 64, 3)
     assert abs(float(back[4].mean()) - float(frames[4].mean())) < 8        # lossy, but the same picture
     assert not list((tmp_path / "v").glob(".*part"))                        # renamed into place
-    assert _pick(241, 1) == list(range(241)) and _pick(10, 4) == [0, 4, 8, 9]
+    assert pick_frames(241, 1) == list(range(241)) and pick_frames(10, 4) == [0, 4, 8, 9]
 
 
 class _Still(Policy):
@@ -82,7 +82,7 @@ def test_eval_writes_videos_in_a_worker(tiny_policy, tmp_path, capsys):
     videos = sorted((out / "tiny" / "videos").glob("*.mp4"))
     assert [v.name for v in videos] == ["episode-0000.mp4"] and (out / "tiny" / "videos" / "episode-0000.png").is_file()
     steps = next(r["steps"] for r in rows if r["episode"] == 0)
-    assert len(read_frames(videos[0])) == len(_pick(steps + 1, 8))
+    assert len(read_frames(videos[0])) == len(pick_frames(steps + 1, 8))
     code, _, err = run_cli(["eval", str(tiny_policy), "--out", str(tmp_path / "bad"), "--videos_of", "worst"], capsys)
     assert code == 2 and "--videos_of" in err
 
@@ -102,7 +102,7 @@ def test_view_replays_a_recorded_episode(tmp_path, capsys):
     length = int(EpisodeStore.open(store).lengths()[worst])
     frames = read_frames(out)
     assert frames[0].shape == (96, 96, 3) and out.with_suffix(".png").is_file()
-    assert len(frames) in (len(_pick(length, 4)), len(_pick(length + 1, 4)))     # poses, or actions (+ the end)
+    assert len(frames) in (len(pick_frames(length, 4)), len(pick_frames(length + 1, 4)))     # poses, or actions (+ the end)
     code, _, err = run_cli(["view", str(store), "--worst_by", "speed", "--out", str(out)], capsys)
     assert code == 2 and "--worst_by" in err
 

@@ -2,11 +2,11 @@
 
 Replays one recorded demonstration in the push-cube env to an H.264 video (and a
 poster PNG beside it), its data-quality scores on every frame
-(:func:`dpkit.eval.video.view_episode` says how it replays)."""
+(:func:`dpkit.eval.view.view_episode` says how it replays)."""
 
 from __future__ import annotations
 
-from dpkit.eval.video import ViewConfig, view_episode
+from dpkit.eval.view import ViewConfig, view_episode
 
 Config = ViewConfig
 POSITIONAL = "store"
