@@ -10,10 +10,10 @@
 set -euo pipefail
 R=${1:-runs/i27}
 mkdir -p "$R"
-T() { /usr/bin/time -f "%e s $*" -a -o "$R/times.txt" "$@"; }
+. "$(dirname "$0")/lib.sh"
 [ -d "$R/demos100.zarr" ] || T dpkit record --out "$R/demos100.zarr" --expert smooth --episodes 100 --seed 0 --workers 2 --env.action_mode ee_rel --progress false
 train() { name=$1; seed=$2; shift 2
-  [ -f "$R/$name-s$seed/policy/policy.json" ] || T dpkit train --data "$R/demos100.zarr" --preset tiny --obs state --seed "$seed" --train.steps 3000 --train.threads 2 --progress false --out "$R/$name-s$seed" "$@"
+  train_run "$R/$name-s$seed" --data "$R/demos100.zarr" --preset tiny --obs state --seed "$seed" --train.steps 3000 --train.threads 2 --progress false "$@"
   [ -f "$R/ev-$name-s$seed/summary.json" ] || T dpkit eval "$R/$name-s$seed" --steps 10 --episodes 200 --seed 1000 --workers 2 --progress false --plots false --names "$name-s$seed" --out "$R/ev-$name-s$seed"
 }
 ABS="--policy.action_key ee_target --policy.diffusion.prediction_type epsilon"

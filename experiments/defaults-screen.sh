@@ -9,6 +9,7 @@
 set -euo pipefail
 R=${1:-runs/i27}
 shift || true
+. "$(dirname "$0")/lib.sh"
 declare -A FLAGS=(
   [lr1e3]="--train.lr 1e-3"             # twice the tiny preset's 5e-4
   [noema]="--train.ema_max 0"           # EMA decay 0: the raw weights
@@ -19,9 +20,9 @@ VARIANTS=("$@")
 for v in "${VARIANTS[@]}"; do
   name="rel-x0-$v"
   for s in ${SEEDS:-0}; do
-    [ -f "$R/$name-s$s/policy/policy.json" ] || dpkit train --data "$R/demos100.zarr" --preset tiny --obs state \
+    train_run "$R/$name-s$s" --data "$R/demos100.zarr" --preset tiny --obs state \
       --seed "$s" --train.steps 3000 --train.threads 2 --progress false --policy.action_key action \
-      --policy.diffusion.prediction_type sample ${FLAGS[$v]} --out "$R/$name-s$s"
+      --policy.diffusion.prediction_type sample ${FLAGS[$v]}
     [ -f "$R/ev-$name-s$s/summary.json" ] || dpkit eval "$R/$name-s$s" --steps 10 --episodes 200 --seed 1000 \
       --workers 2 --progress false --plots false --names "$name-s$s" --out "$R/ev-$name-s$s"
   done

@@ -11,13 +11,13 @@
 set -euo pipefail
 R=${1:-runs/goal}
 mkdir -p "$R"
-T() { /usr/bin/time -f "%e s $*" -a -o "$R/times.txt" "$@"; }
+. "$(dirname "$0")/lib.sh"
 [ -d "$R/demos199.zarr" ] || T dpkit record --out "$R/demos199.zarr" --expert smooth --episodes 199 --seed 0 --workers 2 --progress false
 N=${NAME:-goal15k}
 for s in ${SEEDS:-0 1 2}; do
   # shellcheck disable=SC2086  # TRAIN_FLAGS is a list of flags
-  [ -f "$R/$N-s$s/policy/policy.json" ] || T dpkit train --data "$R/demos199.zarr" --obs state --seed "$s" \
-    --train.steps 15000 --train.threads 2 --progress false ${TRAIN_FLAGS:-} --out "$R/$N-s$s"
+  train_run "$R/$N-s$s" --data "$R/demos199.zarr" --obs state --seed "$s" \
+    --train.steps 15000 --train.threads 2 --progress false ${TRAIN_FLAGS:-}
   [ -f "$R/ev-$N-s$s/summary.json" ] || T dpkit eval "$R/$N-s$s" --steps 10 --episodes 500 --seed 1000 \
     --workers 2 --progress false --plots false --names "$N-s$s" --out "$R/ev-$N-s$s"
 done

@@ -91,9 +91,19 @@ def test_eval_cli_prints_table(tiny_policy, tmp_path, capsys):
     assert "success" in out and out.count("%") >= 2
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
     assert [p["steps"] for p in summary["policies"]] == [1, 2]
+    assert [(p["train_step"], p["train_steps_total"]) for p in summary["policies"]] == [(12, 12)] * 2
+    assert "training checkpoint at step" not in out          # a finished training: no warning
     code, _, err = run_cli(["eval", str(tiny_policy), "--episodes", "2", "--env", "mars",
                             "--out", str(tmp_path / "x")], capsys)
     assert code == 2 and "unknown env 'mars'" in err
+
+
+def test_an_unfinished_training_is_named_in_one_warning_line():
+    from dpkit.eval.evaluate import unfinished_warning
+    line = unfinished_warning("goal-s1", {"step": 3000, "train_steps_total": 15000})
+    assert line.startswith("warning: goal-s1 ") and "step 3000 of 15000" in line and "\n" not in line
+    for meta in ({"step": 15000, "train_steps_total": 15000}, {}, {"step": 5}, {"step": "3", "train_steps_total": 9}):
+        assert unfinished_warning("p", meta) is None, meta
 
 
 @pytest.mark.slow

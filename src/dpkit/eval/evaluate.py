@@ -39,6 +39,16 @@ _SAME_EPISODES = {"episodes": None, "seed": None, "group": None, "vary": [], "va
                   "engine": "eager"}
 
 
+def unfinished_warning(name: str, meta: dict) -> str | None:
+    """One line when a checkpoint is a training's intermediate save (``step`` below the
+    run's ``train_steps_total``: a training still running, or stopped), else None."""
+    step, total = meta.get("step"), meta.get("train_steps_total")
+    if not isinstance(step, int) or not isinstance(total, int) or step >= total:
+        return None
+    return (f"warning: {name} is a training checkpoint at step {step} of {total} (the training is still "
+            f"running or was stopped): its figures are those of an unfinished policy")
+
+
 def _moot(v: dict) -> set[str]:
     """Execution options that cannot change these episodes: sync has no seam and no rtc,
     no seam correction has nothing to spread, only rtc has a finish."""
@@ -100,6 +110,9 @@ def evaluate(cfg: EvalConfig) -> dict:
     prior = _prior_summaries(summary_path)
     for entry in entries:
         env_cfg = env_config_for(cfg, entry.meta)
+        line = unfinished_warning(entry.name, entry.meta)
+        if line:
+            print(line, flush=True)
         pdir = out / entry.name
         pdir.mkdir(exist_ok=True)
         ep_path = pdir / "episodes.jsonl"

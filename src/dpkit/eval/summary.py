@@ -78,6 +78,7 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
         "checkpoint_mb": entry.served.get("checkpoint_mb") if entry.served else size_mb(entry.checkpoint),
         "train_loss": meta.get("train_loss"), "val_loss": meta.get("val_loss"),
         "train_seconds": meta.get("train_seconds"),
+        "train_step": meta.get("step"), "train_steps_total": meta.get("train_steps_total"),
         "distillation": meta.get("distillation"),
         "env": {"time_limit_s": env_cfg.time_limit_s, "latency": env_cfg.latency,
                 "fixed_latency_s": env_cfg.fixed_latency_s,
