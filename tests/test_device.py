@@ -221,3 +221,24 @@ def test_an_adaptive_policy_moves_and_casts_its_base_and_prober(tiny_policy):
     assert base.precision == prober.precision == "bf16"
     alone = AdaptivePolicy(base, AdaptiveConfig(source="confidence", base_steps=1, max_steps=3))
     assert alone.to("cpu").prober is alone.base
+
+
+def test_the_ddpm_samplers_grids_and_their_seeded_noise(tiny_policy):
+    """ddpm runs diffusers' leading grid (t = 90 ... 0 at K = 10), ddpm_trailing the trailing
+    one of ddim (99 ... 9; K = 1 starts from pure noise at t = 99, so its one step is ddim's);
+    both draw their step noise from the rows' generators: the same seeds, the same chunks."""
+    p = load_diffusion_policy(tiny_policy)
+    ddpm, trailing = p.model.scheduler("ddpm"), p.model.scheduler("ddpm_trailing")
+    ddpm.set_timesteps(10)
+    trailing.set_timesteps(10)
+    assert [int(t) for t in ddpm.timesteps] == list(range(90, -1, -10))
+    assert [int(t) for t in trailing.timesteps] == list(range(99, 0, -10))
+    obs = _obs(p)
+    k1 = {s: p.predict_chunk(obs, steps=1, generators=_gens(3), sampler=s) for s in ("ddim", "ddpm_trailing")}
+    assert np.abs(k1["ddim"] - k1["ddpm_trailing"]).max() < 1e-5
+    for s in ("ddpm", "ddpm_trailing"):
+        a = p.predict_chunk(obs, steps=10, generators=_gens(3), sampler=s)
+        b = p.predict_chunk(obs, steps=10, generators=_gens(3), sampler=s)
+        c = p.predict_chunk(obs, steps=10, generators=[torch.Generator().manual_seed(99 + i) for i in range(3)],
+                            sampler=s)
+        assert np.array_equal(a, b) and np.abs(a - c).max() > 1e-4, s

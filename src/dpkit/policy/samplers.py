@@ -10,9 +10,15 @@ Every sampler has one interface::
 observations, ``generators`` one torch generator per row (the episode-seeded noise)
 or ``None``. Registered here:
 
-``ddpm``, ``ddim``, ``dpmsolver``
-    diffusers' schedulers (stochastic DDPM, deterministic DDIM, DPM-Solver++ 2M) with
-    "trailing" timestep spacing, so K = 1 starts from pure noise.
+``ddim``, ``dpmsolver``
+    diffusers' schedulers (deterministic DDIM, DPM-Solver++ 2M) with "trailing" timestep
+    spacing (t = 99, 89, ..., 9 for K = 10 of T = 100), so K = 1 starts from pure noise.
+``ddpm``
+    diffusers' stochastic DDPM on its default "leading" grid (t = 90, 80, ..., 0 for K = 10:
+    Chi et al.'s and LeRobot's sampler at K steps). Its first step is not at t = T - 1, so
+    it wants K of 10 or more: at K = 1 it runs the single step t = 0 on pure noise.
+``ddpm_trailing``
+    the same stochastic DDPM steps on the trailing grid of ``ddim``, K = 1 included.
 ``ddim_grid``
     deterministic DDIM on dpkit's own trailing grid ``round(T (K - k) / K) - 1``: the
     grid that progressive distillation halves, so every student step spans exactly two
@@ -86,7 +92,7 @@ class DiffusersSampler(Sampler):
         sched = model.scheduler(self.name)
         sched.set_timesteps(int(steps))
         x = model.initial_noise(cond.shape[0], generators)
-        extra = {"generator": generators} if self.name == "ddpm" and generators is not None else {}
+        extra = {"generator": generators} if self.name.startswith("ddpm") and generators is not None else {}
         for t in sched.timesteps:
             x = guidance.apply(guide, model, x, t)
             out = model.unet(x, t.to(x.device).expand(x.shape[0]), cond)
@@ -156,7 +162,7 @@ class ConsistencySampler(Sampler):
         return guidance.finish(guide, x0)
 
 
-for _name in ("ddpm", "ddim", "dpmsolver"):
+for _name in ("ddpm", "ddpm_trailing", "ddim", "dpmsolver"):
     register(DiffusersSampler(_name))
 register(GridSampler())
 register(ConsistencySampler())
