@@ -43,7 +43,8 @@ def _gens(n, base=0):
     return [torch.Generator().manual_seed(base + i) for i in range(n)]
 
 
-@pytest.mark.parametrize("sampler,steps,draws", [("ddim", 2, 1), ("ddim_grid", 3, 1), ("consistency", 2, 2)])
+@pytest.mark.parametrize("sampler,steps,draws", [("ddim", 2, 1), ("ddim_grid", 3, 1), ("consistency", 2, 2),
+                                                ("ddpm", 10, 10), ("ddpm_trailing", 3, 4)])
 def test_the_exported_chunk_equals_eager_on_the_same_noise_at_any_batch(tmp_path, tiny_policy, sampler, steps, draws):
     facts = export_onnx(tiny_policy, steps, tmp_path / "x", sampler=sampler)
     assert facts["parity"]["max_abs_diff"] <= PARITY_TOL and facts["noise_draws"] == draws

@@ -6,7 +6,7 @@ denoising steps of the policy's sampler with their schedule folded in as constan
 unnormalise — as ``DIR/policy.onnx``, beside a ``DIR/policy.json`` that is the checkpoint's
 own (config, normaliser, env, provenance) with ``kind: "onnx"`` and the export's facts. The
 noise is an input (``noise``: one (B, T, A) draw per draw the sampler makes: 1 for DDIM, K for
-multistep consistency), so the caller keeps dpkit's per-episode seeded generators and an
+multistep consistency, 1 + the steps with t > 0 for the stochastic DDPMs), so the caller keeps dpkit's per-episode seeded generators and an
 exported policy samples the same chunks as the eager one (``parity`` checks it).
 
 :class:`OnnxPolicy` runs the graph with ONNX Runtime behind the common policy interface,
@@ -38,7 +38,8 @@ from dpkit.policy.normalizer import Normalizer
 from dpkit.policy.samplers import consistency_fn
 
 GRAPH = "policy.onnx"
-SAMPLERS = ("ddim_grid", "ddim", "consistency")
+SAMPLERS = ("ddim_grid", "ddim", "consistency", "ddpm", "ddpm_trailing")
+DDPM = ("ddpm", "ddpm_trailing")
 OPSET = 17
 PARITY_TOL = 1e-4          # max |action difference| against eager that an export may have
 
@@ -81,6 +82,11 @@ class ChunkGraph(nn.Module):
             T = cfg.diffusion.num_train_timesteps
             self.times = [int(t) for t in sched.timesteps]
             self.prev = [t - T // self.steps for t in self.times]
+        elif self.sampler in DDPM:               # diffusers' DDPM on its own grid (leading or trailing)
+            sched = self.model.scheduler(self.sampler)
+            sched.set_timesteps(self.steps)
+            self.times = [int(t) for t in sched.timesteps]
+            self.prev = [int(sched.previous_timestep(t)) for t in sched.timesteps]
         else:
             self.times = self.model.grid(self.steps)
             self.prev = self.times[1:] + [-1]
@@ -88,8 +94,23 @@ class ChunkGraph(nn.Module):
 
     @property
     def draws(self) -> int:
-        """Noise draws per chunk (the consistency sampler re-noises at every step after the first)."""
+        """Noise draws per chunk: the consistency sampler re-noises at every step after the first,
+        DDPM adds noise after every step at t > 0 (diffusers draws it after the initial noise)."""
+        if self.sampler in DDPM:
+            return 1 + sum(t > 0 for t in self.times)
         return self.steps if self.sampler == "consistency" else 1
+
+    def _ddpm_step(self, x0: torch.Tensor, t: int, t_prev: int, x: torch.Tensor) -> torch.Tensor:
+        """The mean of diffusers' DDPM step t -> t_prev (fixed_small variance), from the
+        predicted clean chunk; the caller adds sqrt(variance) * noise where t > 0."""
+        a_t = float(self.model.alpha_bar(t))
+        a_prev = float(self.model.alpha_bar(t_prev))
+        beta = 1.0 - a_t / a_prev
+        return (a_prev ** 0.5 * beta / (1 - a_t)) * x0 + ((a_t / a_prev) ** 0.5 * (1 - a_prev) / (1 - a_t)) * x
+
+    def _ddpm_std(self, t: int, t_prev: int) -> float:
+        a_t, a_prev = float(self.model.alpha_bar(t)), float(self.model.alpha_bar(t_prev))
+        return max((1 - a_prev) / (1 - a_t) * (1.0 - a_t / a_prev), 1e-20) ** 0.5
 
     def forward(self, lowdim: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
         *imgs, noise = rest
@@ -109,6 +130,17 @@ class ChunkGraph(nn.Module):
                     x = a ** 0.5 * x0 + (1 - a) ** 0.5 * noise[k]
                 x0 = consistency_fn(m, x, tt + t, cond, self.sigma_data).clamp(-1.0, 1.0)
             x = x0
+        elif self.sampler in DDPM:
+            clip = self.model.cfg.diffusion.clip_sample
+            draw = 1
+            for t, t_prev in zip(self.times, self.prev):
+                x0 = m.to_x0(m.unet(x, tt + t, cond), x, tt + t)
+                x0 = x0.clamp(-1.0, 1.0) if clip else x0
+                mean = self._ddpm_step(x0, t, t_prev, x)
+                if t > 0:
+                    mean = mean + self._ddpm_std(t, t_prev) * noise[draw]
+                    draw += 1
+                x = mean
         else:
             for t, t_prev in zip(self.times, self.prev):
                 x = m.ddim_step(m.unet(x, tt + t, cond), t, t_prev, x)
