@@ -233,6 +233,9 @@ def test_the_ddpm_samplers_grids_and_their_seeded_noise(tiny_policy):
     trailing.set_timesteps(10)
     assert [int(t) for t in ddpm.timesteps] == list(range(90, -1, -10))
     assert [int(t) for t in trailing.timesteps] == list(range(99, 0, -10))
+    leading = p.model.scheduler("ddim_leading")
+    leading.set_timesteps(10)
+    assert [int(t) for t in leading.timesteps] == list(range(90, -1, -10))
     obs = _obs(p)
     k1 = {s: p.predict_chunk(obs, steps=1, generators=_gens(3), sampler=s) for s in ("ddim", "ddpm_trailing")}
     assert np.abs(k1["ddim"] - k1["ddpm_trailing"]).max() < 1e-5

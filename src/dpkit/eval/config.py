@@ -39,7 +39,7 @@ class EvalConfig:
     out: str = ""
     episodes: int = 100
     steps: list[int] = field(default_factory=list)     # denoising steps; several: one entry each
-    # denoising sampler by name, replacing the checkpoint's: ddim | ddim_grid | ddpm | ddpm_trailing |
+    # denoising sampler by name, replacing the checkpoint's: ddim | ddim_grid | ddim_leading | ddpm | ddpm_trailing |
     # dpmsolver | consistency; empty: the checkpoint's own
     sampler: str = ""
     # episode i starts from episode_seed(seed, i); dpkit record's default seed is 0, so the default

@@ -30,6 +30,9 @@ def make_scheduler(cfg: DiffusionConfig, sampler: str = "ddpm", prediction_type:
     if sampler == "ddim":
         return DDIMScheduler(clip_sample=cfg.clip_sample, set_alpha_to_one=True, steps_offset=0,
                              timestep_spacing="trailing", **common)
+    if sampler == "ddim_leading":   # deterministic DDIM on ddpm's leading grid: 90, 80, ..., 0 at K = 10
+        return DDIMScheduler(clip_sample=cfg.clip_sample, set_alpha_to_one=True, steps_offset=0,
+                             timestep_spacing="leading", **common)
     if sampler == "dpmsolver":
         return DPMSolverMultistepScheduler(algorithm_type="dpmsolver++", solver_order=2,
                                            timestep_spacing="trailing", final_sigmas_type="zero", **common)

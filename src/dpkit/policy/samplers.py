@@ -19,6 +19,9 @@ or ``None``. Registered here:
     it wants K of 10 or more: at K = 1 it runs the single step t = 0 on pure noise.
 ``ddpm_trailing``
     the same stochastic DDPM steps on the trailing grid of ``ddim``, K = 1 included.
+``ddim_leading``
+    deterministic DDIM on ``ddpm``'s leading grid (the same caveat at small K): with
+    ``ddpm_trailing`` it tells the grid's share of a difference from the noise's.
 ``ddim_grid``
     deterministic DDIM on dpkit's own trailing grid ``round(T (K - k) / K) - 1``: the
     grid that progressive distillation halves, so every student step spans exactly two
@@ -162,7 +165,7 @@ class ConsistencySampler(Sampler):
         return guidance.finish(guide, x0)
 
 
-for _name in ("ddpm", "ddpm_trailing", "ddim", "dpmsolver"):
+for _name in ("ddpm", "ddpm_trailing", "ddim", "ddim_leading", "dpmsolver"):
     register(DiffusersSampler(_name))
 register(GridSampler())
 register(ConsistencySampler())
