@@ -6,8 +6,9 @@ denoising steps of the policy's sampler with their schedule folded in as constan
 unnormalise — as ``DIR/policy.onnx``, beside a ``DIR/policy.json`` that is the checkpoint's
 own (config, normaliser, env, provenance) with ``kind: "onnx"`` and the export's facts. The
 noise is an input (``noise``: one (B, T, A) draw per draw the sampler makes: 1 for DDIM, K for
-multistep consistency, 1 + the steps with t > 0 for the stochastic DDPMs), so the caller keeps dpkit's per-episode seeded generators and an
-exported policy samples the same chunks as the eager one (``parity`` checks it).
+multistep consistency, 1 + the steps with t > 0 for the stochastic DDPMs), so the caller keeps
+dpkit's per-episode seeded generators and an exported policy samples the same chunks as the
+eager one (``parity`` checks it).
 
 :class:`OnnxPolicy` runs the graph with ONNX Runtime behind the common policy interface,
 so ``dpkit eval DIR`` evaluates it like any checkpoint. It samples at its exported K only,
