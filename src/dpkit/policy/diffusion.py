@@ -22,7 +22,7 @@ from dpkit.policy.unet import ConditionalUnet1D
 def make_scheduler(cfg: DiffusionConfig, sampler: str = "ddpm", prediction_type: str | None = None):
     common = dict(num_train_timesteps=cfg.num_train_timesteps, beta_schedule=cfg.beta_schedule,
                   prediction_type=prediction_type or cfg.prediction_type)
-    if sampler == "ddpm":           # diffusers' default "leading" grid (Chi et al.'s, LeRobot's): 90, 80, ..., 0 at K = 10
+    if sampler == "ddpm":           # diffusers' default "leading" grid (Chi et al., LeRobot): 90, ..., 0 at K = 10
         return DDPMScheduler(clip_sample=cfg.clip_sample, variance_type="fixed_small", **common)
     if sampler == "ddpm_trailing":  # the same stochastic steps on the "trailing" grid: 99, 89, ..., 9
         return DDPMScheduler(clip_sample=cfg.clip_sample, variance_type="fixed_small", timestep_spacing="trailing",
