@@ -101,17 +101,13 @@ class ChunkGraph(nn.Module):
             return 1 + sum(t > 0 for t in self.times)
         return self.steps if self.sampler == "consistency" else 1
 
-    def _ddpm_step(self, x0: torch.Tensor, t: int, t_prev: int, x: torch.Tensor) -> torch.Tensor:
-        """The mean of diffusers' DDPM step t -> t_prev (fixed_small variance), from the
-        predicted clean chunk; the caller adds sqrt(variance) * noise where t > 0."""
-        a_t = float(self.model.alpha_bar(t))
-        a_prev = float(self.model.alpha_bar(t_prev))
-        beta = 1.0 - a_t / a_prev
-        return (a_prev ** 0.5 * beta / (1 - a_t)) * x0 + ((a_t / a_prev) ** 0.5 * (1 - a_prev) / (1 - a_t)) * x
-
-    def _ddpm_std(self, t: int, t_prev: int) -> float:
+    def _ddpm_coefficients(self, t: int, t_prev: int) -> tuple[float, float, float]:
+        """diffusers' DDPM step t -> t_prev (fixed_small variance) as x_prev = c_x0 * x0 + c_x * x
+        + std * noise, from the predicted clean chunk x0; the noise is added only where t > 0."""
         a_t, a_prev = float(self.model.alpha_bar(t)), float(self.model.alpha_bar(t_prev))
-        return max((1 - a_prev) / (1 - a_t) * (1.0 - a_t / a_prev), 1e-20) ** 0.5
+        beta = 1.0 - a_t / a_prev
+        std = max((1 - a_prev) / (1 - a_t) * beta, 1e-20) ** 0.5
+        return a_prev ** 0.5 * beta / (1 - a_t), (a_t / a_prev) ** 0.5 * (1 - a_prev) / (1 - a_t), std
 
     def forward(self, lowdim: torch.Tensor, *rest: torch.Tensor) -> torch.Tensor:
         *imgs, noise = rest
@@ -137,11 +133,11 @@ class ChunkGraph(nn.Module):
             for t, t_prev in zip(self.times, self.prev):
                 x0 = m.to_x0(m.unet(x, tt + t, cond), x, tt + t)
                 x0 = x0.clamp(-1.0, 1.0) if clip else x0
-                mean = self._ddpm_step(x0, t, t_prev, x)
+                c_x0, c_x, std = self._ddpm_coefficients(t, t_prev)
+                x = c_x0 * x0 + c_x * x
                 if t > 0:
-                    mean = mean + self._ddpm_std(t, t_prev) * noise[draw]
+                    x = x + std * noise[draw]
                     draw += 1
-                x = mean
         else:
             for t, t_prev in zip(self.times, self.prev):
                 x = m.ddim_step(m.unet(x, tt + t, cond), t, t_prev, x)

@@ -19,20 +19,20 @@ from dpkit.policy.samplers import get_sampler
 from dpkit.policy.unet import ConditionalUnet1D
 
 
+# The grid of timesteps of DDPM and DDIM: "leading" (diffusers' default for DDPM, Chi et al.'s and
+# LeRobot's: 90, 80, ..., 0 at K = 10) or "trailing" (99, 89, ..., 9: K = 1 starts from pure noise)
+_GRIDS = {"ddpm": "leading", "ddpm_trailing": "trailing", "ddim": "trailing", "ddim_leading": "leading"}
+
+
 def make_scheduler(cfg: DiffusionConfig, sampler: str = "ddpm", prediction_type: str | None = None):
     common = dict(num_train_timesteps=cfg.num_train_timesteps, beta_schedule=cfg.beta_schedule,
                   prediction_type=prediction_type or cfg.prediction_type)
-    if sampler == "ddpm":           # diffusers' default "leading" grid (Chi et al., LeRobot): 90, ..., 0 at K = 10
-        return DDPMScheduler(clip_sample=cfg.clip_sample, variance_type="fixed_small", **common)
-    if sampler == "ddpm_trailing":  # the same stochastic steps on the "trailing" grid: 99, 89, ..., 9
-        return DDPMScheduler(clip_sample=cfg.clip_sample, variance_type="fixed_small", timestep_spacing="trailing",
-                             **common)
-    if sampler == "ddim":
+    if sampler in _GRIDS and sampler.startswith("ddpm"):
+        return DDPMScheduler(clip_sample=cfg.clip_sample, variance_type="fixed_small",
+                             timestep_spacing=_GRIDS[sampler], **common)
+    if sampler in _GRIDS:
         return DDIMScheduler(clip_sample=cfg.clip_sample, set_alpha_to_one=True, steps_offset=0,
-                             timestep_spacing="trailing", **common)
-    if sampler == "ddim_leading":   # deterministic DDIM on ddpm's leading grid: 90, 80, ..., 0 at K = 10
-        return DDIMScheduler(clip_sample=cfg.clip_sample, set_alpha_to_one=True, steps_offset=0,
-                             timestep_spacing="leading", **common)
+                             timestep_spacing=_GRIDS[sampler], **common)
     if sampler == "dpmsolver":
         return DPMSolverMultistepScheduler(algorithm_type="dpmsolver++", solver_order=2,
                                            timestep_spacing="trailing", final_sigmas_type="zero", **common)
