@@ -51,6 +51,45 @@ def test_a_gym_store_exports_with_named_state_and_env_state(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+def test_a_push_cube_store_exports_its_rgb_camera_for_an_image_policy(tmp_path, capsys):
+    from dpkit.data.store import EpisodeStore
+    from dpkit.envs.config import PushCubeConfig
+    from dpkit.record.recorder import RecordConfig, record
+    store = tmp_path / "rgb.zarr"
+    record(RecordConfig(out=str(store), episodes=2, workers=1, obs=("state", "rgb"),
+                        env=PushCubeConfig(image_size=24), progress=False))
+    script = str(ROOT / "benchmarks" / "peer" / "export_store.py")
+    out = tmp_path / "rgb-lerobot"
+    done = subprocess.run([sys.executable, script, str(store), str(out), "--rgb"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    peer = json.loads((out / "meta" / "peer.json").read_text())
+    assert peer["inputs"] == {"observation.state": "ee_pos", "observation.image": "rgb"}
+    assert peer["meta"]["policy_config"] == {"obs": ["rgb"]}      # dpkit eval renders the camera
+    sys.path.insert(0, str(ROOT / "benchmarks" / "peer"))
+    try:
+        peer_meta = load_repo_script("benchmarks/peer/peer_meta.py")
+    finally:
+        sys.path.pop(0)
+    assert peer_meta.obs_shapes(peer) == {"ee_pos": [2], "rgb": [24, 24, 3]}
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["features"]["observation.image"]["dtype"] == "image"
+    assert "observation.environment_state" not in info["features"]
+    back = tmp_path / "back.zarr"
+    code, _, err = run_cli(["import", str(out), "--out", str(back), "--format", "lerobot"], capsys)
+    assert code == 0, err
+    a, b = EpisodeStore.open(store), EpisodeStore.open(back)
+    for i in range(2):
+        ea, eb = a.episode(i, ["ee_pos", "rgb"]), b.episode(i, ["observation.state", "observation.image"])
+        np.testing.assert_array_equal(eb["observation.image"], ea["rgb"])       # PNG: lossless
+        np.testing.assert_array_equal(eb["observation.state"], ea["ee_pos"].astype(np.float32))
+    # a store without images is refused in one line
+    state = tmp_path / "state.zarr"
+    record(RecordConfig(out=str(state), episodes=1, workers=1, progress=False))
+    done = subprocess.run([sys.executable, script, str(state), str(tmp_path / "x"), "--rgb"],
+                          capture_output=True, text=True)
+    assert done.returncode != 0 and "has no 'rgb' images" in done.stderr
+
+
 def test_lunar_lander_success_is_a_good_landing_only():
     pytest.importorskip("Box2D")
     sys.path.insert(0, str(ROOT / "benchmarks" / "peer"))

@@ -1,6 +1,6 @@
 """A dpkit store as the LeRobot dataset a LeRobot user would train on (dpkit venv).
 
-    python benchmarks/peer/export_store.py STORE.zarr OUT_DIR [--checkpoint CKPT]
+    python benchmarks/peer/export_store.py STORE.zarr OUT_DIR [--checkpoint CKPT] [--rgb]
     python benchmarks/peer/export_store.py GYM.zarr OUT_DIR --state KEY[,KEY] --env-state KEY[,KEY]
 
 The features are the ones dpkit's tiny state policy sees, under LeRobot's names:
@@ -10,6 +10,10 @@ checkpoint's ``action_key``; default ``action``). A ``dpkit record-gym`` store h
 keys: ``--state`` and ``--env-state`` name the store keys whose concatenation (in that order) is
 ``observation.state`` and ``observation.environment_state`` (LeRobot's state-only DiffusionPolicy
 wants both). Written with dpkit's own LeRobot v3 writer.
+With ``--rgb`` (push-cube store recorded with RGB images) the features are those of dpkit's image
+policy instead: ``observation.state`` = the EE position and ``observation.image`` = the store's
+``rgb`` frames (H x W x 3 uint8, PNG in the parquet files; LeRobot's DiffusionPolicy crops them
+to 84 x 84 as dpkit does), no environment state.
 ``OUT_DIR/meta/peer.json`` keeps what the policy server must tell ``dpkit eval`` (env config,
 action mode, observation groups) and which store keys feed which feature.
 """
@@ -55,26 +59,41 @@ def export_gym(store: EpisodeStore, out: Path, state: list[str], env_keys: list[
                      "kind": "lerobot-diffusion"}}
 
 
-def export_push_cube(store: EpisodeStore, out: Path, action_key: str) -> dict:
-    """A push-cube store: the EE position and the cube features dpkit's tiny state policy sees."""
-    keys = ["ee_pos", "cube_pose", action_key]
+def export_push_cube(store: EpisodeStore, out: Path, action_key: str, rgb: bool = False) -> dict:
+    """A push-cube store: the EE position and the cube features dpkit's tiny state policy sees,
+    or with ``rgb`` the EE position and the RGB camera dpkit's image policy sees."""
+    if rgb and "rgb" not in store.keys:
+        raise SystemExit(f"error: --rgb: {store.path} has no 'rgb' images (record with --obs state,rgb)")
+    keys = ["ee_pos", "rgb" if rgb else "cube_pose", action_key]
     first = store.episode(0, keys)
-    features = {"observation.state": ("float32", (first["ee_pos"].shape[1],)),
-                "observation.environment_state": ("float32", (4,)),
-                "action": ("float32", (first[action_key].shape[1],))}
+    features = {"observation.state": ("float32", (first["ee_pos"].shape[1],))}
+    if rgb:
+        features["observation.image"] = ("image", tuple(int(s) for s in first["rgb"].shape[1:]))
+    else:
+        features["observation.environment_state"] = ("float32", (4,))
+    features["action"] = ("float32", (first[action_key].shape[1],))
     writer = V3Writer(out, float(store.attrs["env_config"]["control_hz"]), features,
                       robot_type="franka_panda_pybullet")
     for i in range(store.n_episodes):
         ep = store.episode(i, keys)
-        writer.add_episode({"observation.state": ep["ee_pos"].astype(np.float32),
-                            "observation.environment_state": lowdim_feature("cube_pose", ep["cube_pose"]),
-                            "action": ep[action_key].astype(np.float32)}, "push the cube to the target")
+        arrays = {"observation.state": ep["ee_pos"].astype(np.float32), "action": ep[action_key].astype(np.float32)}
+        if rgb:
+            arrays["observation.image"] = np.asarray(ep["rgb"], np.uint8)
+        else:
+            arrays["observation.environment_state"] = lowdim_feature("cube_pose", ep["cube_pose"])
+        writer.add_episode(arrays, "push the cube to the target")
     writer.close()
-    return {"action_key": action_key, "frames": writer.frames,
-            "inputs": {"observation.state": "ee_pos",
-                       "observation.environment_state": "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"},
+    inputs = {"observation.state": "ee_pos"}
+    if rgb:
+        inputs["observation.image"] = "rgb"
+    else:
+        inputs["observation.environment_state"] = "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"
+    peer = {"action_key": action_key, "frames": writer.frames, "inputs": inputs,
             "meta": {"env_config": store.attrs["env_config"], "action_mode": store.attrs.get("action_mode"),
-                     "policy_config": {"obs": ["state"]}, "kind": "lerobot-diffusion"}}
+                     "policy_config": {"obs": ["rgb" if rgb else "state"]}, "kind": "lerobot-diffusion"}}
+    if rgb:
+        peer["image_shapes"] = {"rgb": list(features["observation.image"][1])}
+    return peer
 
 
 def main() -> None:
@@ -84,6 +103,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", default="")
     ap.add_argument("--state", default="", help="gym store: keys of observation.state (comma-separated)")
     ap.add_argument("--env-state", default="", help="gym store: keys of observation.environment_state")
+    ap.add_argument("--rgb", action="store_true", help="push-cube store: EE position + RGB camera (dpkit's image policy)")
     args = ap.parse_args()
     store = EpisodeStore.open(args.store)
     if "gym" in store.attrs:
@@ -95,7 +115,7 @@ def main() -> None:
             ckpt = Path(args.checkpoint)
             ckpt = ckpt / "policy" if (ckpt / "policy").is_dir() else ckpt
             action_key = json.loads((ckpt / "policy.json").read_text())["policy_config"].get("action_key", "action")
-        peer = export_push_cube(store, args.out, action_key)
+        peer = export_push_cube(store, args.out, action_key, args.rgb)
     frames = peer.pop("frames")
     (args.out / "meta" / "peer.json").write_text(json.dumps({"store": str(args.store), **peer}, indent=1))
     print(f"wrote {args.out}: {store.n_episodes} episodes, {frames} frames, action '{peer['action_key']}'")

@@ -24,7 +24,7 @@ import torch
 
 from dpkit.factory import load_policy
 from dpkit.serve.remote import RemotePolicy
-from peer_meta import obs_shapes, read_peer  # this folder
+from peer_meta import image_shapes, obs_shapes, read_peer  # this folder
 
 ap = argparse.ArgumentParser()
 ap.add_argument("dpkit_ckpt")
@@ -39,7 +39,9 @@ here = Path(__file__).resolve().parent
 lr_python = os.environ.get("LEROBOT_PYTHON", "/work/lerobot-venv/bin/python")
 ckpt = args.lerobot_run / "checkpoints" / "last" / "pretrained_model"
 env = {**os.environ, "PYTHONPATH": str(here.parents[1] / "src")}
-obs = {k: np.full((1, 2, *shape), 0.4 if k == "ee_pos" else 0.3, np.float32)
+cameras = image_shapes(read_peer(args.dataset))
+obs = {k: (np.full((1, 2, *shape), 90, np.uint8) if k in cameras
+           else np.full((1, 2, *shape), 0.4 if k == "ee_pos" else 0.3, np.float32))
        for k, shape in obs_shapes(read_peer(args.dataset)).items()}
 
 

@@ -7,7 +7,9 @@ The adapter is dpkit's ``dpkit.serve.adapter`` (numpy + pyzmq; dpkit's ``src`` o
 this file only maps the protocol's observations to LeRobot's batch and back. A request's
 ``ee_pos`` (B, 2, 2) becomes ``observation.state``, its ``cube_pose`` (B, 2, 3) becomes
 ``observation.environment_state`` = (x, y, sin 4 yaw, cos 4 yaw), as in the dataset
-(benchmarks/peer/export_store.py); for a ``dpkit record-gym`` store the dataset's
+(benchmarks/peer/export_store.py); for an image dataset (``export_store.py --rgb``) a request's
+``rgb`` (B, 2, H, W, 3) uint8 becomes ``observation.image`` (B, 2, 3, H, W) in [0, 1], as LeRobot's
+own env wrapper converts camera frames, and ``ee_pos`` ``observation.state``; for a ``dpkit record-gym`` store the dataset's
 ``meta/peer.json`` names the store keys of each feature, and a request's keys are concatenated
 the same way. LeRobot's own pre-processor normalises them and its
 post-processor un-normalises the actions; the sampling is LeRobot's
@@ -36,7 +38,7 @@ from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
 
 from dpkit.policy.features import lowdim_feature  # noqa: E402
 from dpkit.serve.adapter import description, serve_policy  # noqa: E402
-from peer_meta import is_gym, obs_shapes, read_peer  # noqa: E402  (this folder)
+from peer_meta import image_shapes, is_gym, obs_shapes, read_peer  # noqa: E402  (this folder)
 
 
 def env_state(cube_pose) -> np.ndarray:
@@ -51,10 +53,13 @@ class LeRobotDiffusion:
     obs_keys = ("ee_pos", "cube_pose")
     image_keys = ()
 
-    def __init__(self, path: Path, steps: int, inputs: dict | None = None):
+    def __init__(self, path: Path, steps: int, inputs: dict | None = None, cameras=()):
         self.inputs = inputs            # gym store: feature -> [store keys], else the push-cube mapping
         if inputs:
             self.obs_keys = tuple(inputs["observation.state"]) + tuple(inputs["observation.environment_state"])
+        if cameras:                     # an image policy: EE position + camera frames
+            self.image_keys = tuple(cameras)
+            self.obs_keys = ("ee_pos",) + self.image_keys
         self.policy = DiffusionPolicy.from_pretrained(str(path))
         self.policy.eval()
         self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=str(path))
@@ -75,10 +80,17 @@ class LeRobotDiffusion:
         if self.inputs:
             batch = {f: torch.from_numpy(np.concatenate([np.asarray(obs[k], np.float32) for k in keys], -1))
                      for f, keys in self.inputs.items()}
+        elif self.image_keys:
+            batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32))}
+            for name in self.image_keys:     # one camera, LeRobot's feature observation.image
+                frames = torch.from_numpy(np.ascontiguousarray(obs[name]))
+                batch["observation.image"] = frames.permute(0, 1, 4, 2, 3).float() / 255.0
         else:
             batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
                      "observation.environment_state": torch.from_numpy(env_state(obs["cube_pose"]))}
         batch = self.pre(batch)
+        if self.policy.config.image_features:       # as LeRobot's select_action stacks its cameras
+            batch["observation.images"] = torch.stack([batch[f] for f in self.policy.config.image_features], -4)
         d = self.policy.diffusion
         d.num_inference_steps = k
         b = batch["observation.state"].shape[0]
@@ -105,16 +117,18 @@ def main():
     if args.threads:
         torch.set_num_threads(args.threads)
     peer = read_peer(args.dataset)
-    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if is_gym(peer) else None)
+    cameras = image_shapes(peer)
+    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if is_gym(peer) else None, cameras)
     shapes = obs_shapes(peer)
-    zeros = {k: np.zeros((1, policy.n_obs_steps, *v), np.float32) for k, v in shapes.items()}
+    zeros = {k: np.zeros((1, policy.n_obs_steps, *v), np.uint8 if k in cameras else np.float32)
+             for k, v in shapes.items()}
     weights = args.checkpoint / "model.safetensors"
     fp = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] + f"-ddim{args.steps}"
     desc = description(policy, peer["meta"], obs_shapes=shapes,
                        name=f"lerobot:{args.checkpoint}", fingerprint=fp, kind="lerobot-diffusion",
                        sampler="ddim")
     if args.time:
-        obs = {k: np.full_like(v, 0.3) for k, v in zeros.items()}
+        obs = {k: np.full_like(v, 90 if k in cameras else 0.3) for k, v in zeros.items()}
         out = {"threads": torch.get_num_threads(), "calls": args.time, "median_ms": {}}
         for k in (10, 1):
             times = []

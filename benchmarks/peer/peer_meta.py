@@ -16,6 +16,15 @@ def is_gym(peer: dict) -> bool:
     return "gym" in peer["meta"]
 
 
+def image_shapes(peer: dict) -> dict[str, list[int]]:
+    """The camera keys of an image policy's dataset (``export_store.py --rgb``) and their H, W, 3."""
+    return dict(peer.get("image_shapes") or {})
+
+
 def obs_shapes(peer: dict) -> dict[str, list[int]]:
     """Per protocol key, one observation step's shape."""
-    return peer["obs_shapes"] if is_gym(peer) else dict(PUSH_CUBE_SHAPES)
+    if is_gym(peer):
+        return peer["obs_shapes"]
+    if image_shapes(peer):
+        return {"ee_pos": PUSH_CUBE_SHAPES["ee_pos"], **image_shapes(peer)}
+    return dict(PUSH_CUBE_SHAPES)
