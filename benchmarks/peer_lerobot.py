@@ -2,6 +2,7 @@
 
     python benchmarks/peer_lerobot.py run   STORE.zarr RUNS/peer [--seeds 0 1 2] [--episodes 200] \
         [--state KEYS --env-state KEYS]       # the last two for a dpkit record-gym store
+        [--rgb]                               # the RGB camera + EE position (dpkit's image policy)
     python benchmarks/peer_lerobot.py table RUNS/peer --dpkit RUNS/i27 [--dpkit-variant rel-x0] \
         [--out benchmarks/results/peer_lerobot.json]
 
@@ -43,9 +44,10 @@ def sh(*cmd: str) -> None:
 
 
 def run(args) -> None:
-    data = args.root / f"{Path(args.store).stem}-lerobot"
+    data = args.root / f"{Path(args.store).stem}-lerobot{'-rgb' if args.rgb else ''}"
     if not (data / "meta" / "info.json").is_file():
         extra = ["--state", args.state, "--env-state", args.env_state] if args.state else []
+        extra += ["--rgb"] if args.rgb else []
         sh(sys.executable, str(HERE / "peer" / "export_store.py"), args.store, str(data), *extra)
     for seed in args.seeds:
         run_dir = args.root / f"lr-s{seed}"
@@ -141,6 +143,7 @@ def main(argv=None) -> None:
     r.add_argument("--eval-seed", type=int, default=1000)
     r.add_argument("--state", default="", help="a record-gym store: its keys of observation.state (export_store.py)")
     r.add_argument("--env-state", default="", help="a record-gym store: its keys of observation.environment_state")
+    r.add_argument("--rgb", action="store_true", help="a push-cube store with RGB images: train on the camera")
     t = sub.add_parser("table")
     t.add_argument("root", type=Path)
     t.add_argument("--dpkit", type=Path, required=True)
