@@ -338,3 +338,45 @@ def test_shift_benchmark_pairs_each_policy_with_its_plain_episodes(tmp_path):
         mod.main([str(tmp_path / "plain"), str(tmp_path / "other")])
     with pytest.raises(SystemExit, match="not a folder"):
         mod.main([str(tmp_path / "plain"), str(tmp_path / "missing")])
+
+
+def test_samples_executes_the_medoid_of_the_rows_own_draws(tiny_policy):
+    from dpkit.config import DpkitError
+    from dpkit.factory import load_policy
+    policy = load_policy(tiny_policy)
+    rng = np.random.default_rng(0)
+    obs = {"ee_pos": rng.uniform(0.3, 0.5, (2, 2, 2)).astype(np.float32),
+           "cube_pose": rng.uniform(-0.2, 0.5, (2, 2, 3)).astype(np.float32)}
+    plain = policy.predict_chunk(obs, steps=3, generators=[torch.Generator().manual_seed(s) for s in (4, 5)])
+    n = 5
+    # the n candidates of each row: its own generator drawn n times in turn, as set_samples does
+    rows = {k: np.repeat(v, n, axis=0) for k, v in obs.items()}
+    repeated = [g for s in (4, 5) for g in [torch.Generator().manual_seed(s)] * n]
+    cands = policy.predict_chunk(rows, steps=3, generators=repeated)
+    chosen = policy.set_samples(n).predict_chunk(obs, steps=3,
+                                                 generators=[torch.Generator().manual_seed(s) for s in (4, 5)])
+    assert policy.last_info["samples"] == n and chosen.shape == plain.shape
+    norm = policy.normalizer.normalize(policy.cfg.action_key, torch.as_tensor(cands)).numpy().reshape(2, n, 16, -1)
+    lo = policy.n_obs_steps - 1
+    medoids = []
+    for row in range(2):
+        w = norm[row, :, lo:lo + policy.n_action_steps].reshape(n, -1)
+        medoids.append(int(np.linalg.norm(w[:, None] - w[None], axis=-1).sum(1).argmin()))
+        np.testing.assert_allclose(chosen[row], cands[row * n + medoids[-1]], atol=1e-5)
+    assert medoids != [0, 0]            # on these seeds a later draw wins somewhere: not the plain chunk
+    np.testing.assert_allclose(cands[::n], plain, atol=1e-6)   # the first draw of a row is the plain one
+    np.testing.assert_allclose(policy.set_samples(1).predict_chunk(
+        obs, steps=3, generators=[torch.Generator().manual_seed(s) for s in (4, 5)]), plain)
+    for bad in (0, 65):
+        with pytest.raises(DpkitError, match="samples must be in"):
+            policy.set_samples(bad)
+    with pytest.raises(DpkitError, match="--samples applies to checkpoints"):
+        EvalConfig(remote=["127.0.0.1:5555"], out="x", samples=3).validate()
+
+
+@pytest.mark.slow
+def test_eval_with_samples_records_them_and_refuses_to_mix(tiny_policy, tmp_path):
+    p = _eval(tiny_policy, tmp_path / "s3", workers=0, episodes=2, samples=3)["policies"][0]
+    assert p["samples"] == 3
+    with pytest.raises(Exception, match="samples=3"):
+        _eval(tiny_policy, tmp_path / "s3", workers=0, episodes=2)

@@ -103,7 +103,8 @@ def main() -> None:
     ap.add_argument("--checkpoint", default="")
     ap.add_argument("--state", default="", help="gym store: keys of observation.state (comma-separated)")
     ap.add_argument("--env-state", default="", help="gym store: keys of observation.environment_state")
-    ap.add_argument("--rgb", action="store_true", help="push-cube store: EE position + RGB camera (dpkit's image policy)")
+    ap.add_argument("--rgb", action="store_true",
+                    help="push-cube store: EE position + RGB camera (dpkit's image policy)")
     args = ap.parse_args()
     store = EpisodeStore.open(args.store)
     if "gym" in store.attrs:

@@ -42,6 +42,8 @@ class EvalConfig:
     # denoising sampler by name, replacing the checkpoint's: ddim | ddim_grid | ddim_leading | ddpm | ddpm_trailing |
     # dpmsolver | consistency; empty: the checkpoint's own
     sampler: str = ""
+    # chunks sampled per policy call, the medoid executed (DiffusionPolicy.set_samples); 1: plain sampling
+    samples: int = 1
     # episode i starts from episode_seed(seed, i); dpkit record's default seed is 0, so the default
     # here is another: the same seed would start episodes where demonstrations started
     # (dpkit.eval.heldout, docs/evaluation.md "Held-out starts")
@@ -107,6 +109,10 @@ class EvalConfig:
         if self.remote and self.sampler:
             raise DpkitError("--sampler applies to checkpoints, not to --remote policies "
                              "(start dpkit serve with --sampler)")
+        if self.remote and self.samples != 1:
+            raise DpkitError("--samples applies to checkpoints, not to --remote policies")
+        if not 1 <= self.samples <= 64:
+            raise DpkitError(f"--samples must be in 1..64, got {self.samples}")
         if self.remote_timeout_s <= 0:
             raise DpkitError("remote_timeout_s must be positive")
         if not self.out:
@@ -222,7 +228,7 @@ def make_entries(cfg: EvalConfig) -> list[Entry]:
             ckpt, own_steps = head, [int(tail)]
         meta = read_meta(ckpt)
         p = resolve(ckpt)
-        load_policy(p, sampler=cfg.sampler)     # fail here, in one line, not later inside a worker
+        load_policy(p, sampler=cfg.sampler).set_samples(cfg.samples)    # fail here, in one line, not in a worker
         add(policy_stem(p), own_steps or steps_list, lambda name, steps: Entry(name, str(p), steps, meta))
     for address in cfg.remote:
         served = remote_description(address, cfg.remote_timeout_s)

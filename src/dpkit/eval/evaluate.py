@@ -34,7 +34,7 @@ __all__ = ["EvalConfig", "evaluate"]
 
 # What decides the episodes (and how they are run): a resumed evaluation must match on all.
 _SAME_EPISODES = {"episodes": None, "seed": None, "group": None, "vary": [], "variant": "checkpoint",
-                  "env_overrides": {}, "sampler": "", "execution": "sync",
+                  "env_overrides": {}, "sampler": "", "samples": 1, "execution": "sync",
                   "reanchor": True, "seam_spread": False, "rtc_finish": "none", "precision": "fp32",
                   "engine": "eager"}
 

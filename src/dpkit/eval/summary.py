@@ -52,7 +52,7 @@ def summarize(entry: Entry, records: list[dict], bench: dict, elapsed: float, en
     seam = corrects_seam(cfg.reanchor, cfg.execution, getattr(env_cfg, "action_mode", None))
     return {
         "name": entry.name, "checkpoint": entry.checkpoint, "kind": meta.get("kind", "diffusion"),
-        "steps": entry.steps or default_steps, "sampler": cfg.sampler or sampler,
+        "steps": entry.steps or default_steps, "sampler": cfg.sampler or sampler, "samples": cfg.samples,
         # where the network ran: this evaluation's choice for a checkpoint, the server's for a served one
         **({"device": None, "precision": None, "engine": None} if entry.served else
            {"device": str(resolve_device(cfg.device)), "precision": cfg.precision, "engine": cfg.engine}),

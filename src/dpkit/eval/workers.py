@@ -27,7 +27,7 @@ def _runtime(cfg: EvalConfig, shared: bool = False) -> dict:
     """Where and how a worker's network runs; a worker of a shared policy holds none."""
     if shared:
         return {"device": "cpu", "precision": "fp32", "engine": "eager"}
-    return {"device": cfg.device, "precision": cfg.precision, "engine": cfg.engine}
+    return {"device": cfg.device, "precision": cfg.precision, "engine": cfg.engine, "samples": cfg.samples}
 
 
 def _load(ckpt, action_steps, sampler, remote_timeout_s=30.0, runtime: dict | None = None):
@@ -185,7 +185,8 @@ class SharedPolicy:
         def run():
             try:
                 serve(entry.checkpoint, port=0, sampler=cfg.sampler, announce=lambda line: None, stop=self.stop,
-                      device=cfg.device, precision=cfg.precision, engine=cfg.engine, gather=workers_n,
+                      device=cfg.device, precision=cfg.precision, engine=cfg.engine, samples=cfg.samples,
+                      gather=workers_n,
                       gather_ms=cfg.gather_ms,
                       ready=lambda s: (setattr(self, "server", s), ready.set()))
             except BaseException as exc:  # noqa: BLE001 - reported to the evaluation: check()

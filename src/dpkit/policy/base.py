@@ -85,8 +85,10 @@ def autocast(device: torch.device, precision: str):
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16 if precision == "bf16" else torch.float16)
 
 
-def place(policy: "Policy", device: str = "auto", precision: str = "fp32", engine: str = "eager") -> "Policy":
-    """``policy`` with its network on ``device`` at ``precision`` through ``engine``. ``auto``
+def place(policy: "Policy", device: str = "auto", precision: str = "fp32", engine: str = "eager",
+          samples: int = 1) -> "Policy":
+    """``policy`` with its network on ``device`` at ``precision`` through ``engine`` (and
+    ``samples`` chunks per call, the medoid kept: :meth:`Policy.set_samples`). ``auto``
     is the best this policy can use: a kind without the chosen device's path (an exported
     graph without ONNX Runtime's CUDA provider) stays on the CPU; a device named outright is
     its one-line error."""
@@ -101,6 +103,8 @@ def place(policy: "Policy", device: str = "auto", precision: str = "fp32", engin
         policy = policy.set_precision(precision)
     if engine != "eager":
         policy = policy.set_engine(engine)
+    if int(samples) != 1:
+        policy = policy.set_samples(samples)
     return policy
 
 
@@ -191,6 +195,15 @@ class Policy:
         mixed-precision path runs at fp32 only."""
         if check_precision(name) != "fp32":
             raise DpkitError(f"a {type(self).__name__} runs at fp32 only (asked for {name})")
+        return self
+
+    samples = 1
+
+    def set_samples(self, n: int) -> "Policy":
+        """Sample ``n`` chunks per call and keep the medoid; a policy kind without that
+        path samples one only."""
+        if int(n) != 1:
+            raise DpkitError(f"a {type(self).__name__} samples one chunk per call (asked for {n})")
         return self
 
     # ------------------------------------------------------------ to implement

@@ -114,6 +114,27 @@ class DiffusionPolicy(Policy):
         return self
 
     supports_guidance = True
+    MAX_SAMPLES = 64
+
+    def set_samples(self, n: int) -> "DiffusionPolicy":
+        """Sample ``n`` chunks per call from the row's own generator, one after another, and
+        execute the medoid: the chunk whose executed actions (normalised) lie closest, summed
+        over the others, to the rest. It keeps one real sample (a mean of two modes would be
+        neither) and favours the mode most samples agree on; ``n`` = 1 is plain sampling."""
+        n = int(n)
+        if not 1 <= n <= self.MAX_SAMPLES:
+            raise DpkitError(f"samples must be in 1..{self.MAX_SAMPLES}, got {n}")
+        self.samples = n
+        return self
+
+    def _medoid(self, x: torch.Tensor, n: int) -> torch.Tensor:
+        """(B n, T, A) chunks, ``n`` per row in order -> the (B, T, A) medoid of each row's,
+        compared on the positions the robot executes (after the observation steps)."""
+        chunks = x.reshape(-1, n, *x.shape[1:])
+        start = self.n_obs_steps - 1
+        window = chunks[:, :, start:start + max(1, int(self.n_action_steps))].flatten(2)
+        score = torch.cdist(window, window).sum(-1)             # (B, n): summed distance to the others
+        return chunks[torch.arange(chunks.shape[0], device=x.device), score.argmin(-1)]
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, steps: int | None = None, generators=None,
@@ -132,15 +153,22 @@ class DiffusionPolicy(Policy):
         steps = int(steps or self.default_steps)
         images, lowdim = self.prepare(obs_batch)
         cond = self.model.encode(images, lowdim)
+        n = int(self.samples)
+        if n > 1:                        # n chunks per row, drawn in turn from the row's generator
+            cond = cond.repeat_interleave(n, 0)
+            generators = None if generators is None else [gen for gen in generators for _ in range(n)]
         g = None
         if guide is not None:
             targets = torch.as_tensor(np.asarray(guide["targets"], dtype=np.float32))
-            g = Guide(self.normalizer.normalize(self.cfg.action_key, torch.nan_to_num(targets)),
-                      torch.as_tensor(np.asarray(guide["weights"], dtype=np.float32)),
+            weights = torch.as_tensor(np.asarray(guide["weights"], dtype=np.float32))
+            targets = self.normalizer.normalize(self.cfg.action_key, torch.nan_to_num(targets))
+            g = Guide(targets.repeat_interleave(n, 0), weights.repeat_interleave(n, 0),
                       finish=guide.get("finish", "none"))
         x = self.sample(cond, steps, generators, sampler, guide=g)
+        if n > 1:
+            x = self._medoid(x, n)
         actions = self.normalizer.unnormalize(self.cfg.action_key, x)
-        self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler)}
+        self.last_info = {"steps": steps, "nfe": self.nfe(steps, sampler), **({"samples": n} if n > 1 else {})}
         return actions.cpu().numpy()
 
     def nfe(self, steps: int, sampler: str | None = None) -> int:

@@ -70,7 +70,8 @@ def describe(path: str | Path, policy: Policy, meta: dict, sampler: str = "") ->
 def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler: str = "", threads: int = 0,
           max_batch: int = MAX_BATCH, max_bytes: int = MAX_BYTES, announce=print,
           stop: threading.Event | None = None, device: str = "auto", gather: int = 1,
-          gather_ms: float = 0.0, ready=None, precision: str = "fp32", engine: str = "eager") -> None:
+          gather_ms: float = 0.0, ready=None, precision: str = "fp32", engine: str = "eager",
+          samples: int = 1) -> None:
     """Load the checkpoint at ``ckpt`` (its network on ``device``) and serve it until ``stop``
     is set or Ctrl-C; ``announce(line)`` is told the address once the socket is bound (and
     ``ready(server)``, where given, gets the server). ``gather``/``gather_ms``: up to that many
@@ -81,7 +82,7 @@ def serve(ckpt: str, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sampler:
     path = resolve(ckpt)
     meta = read_meta(path)
     from dpkit.policy.base import place
-    policy = place(load_policy(path, sampler=sampler), device, precision, engine)
+    policy = place(load_policy(path, sampler=sampler), device, precision, engine, samples)
     server = PolicyServer(policy, describe(path, policy, meta, sampler), host, port, max_batch, max_bytes,
                           gather, gather_ms)
     try:
