@@ -23,9 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from lerobot_server import LeRobotDiffusion, env_state  # noqa: E402
 
 
-probe = LeRobotDiffusion(Path(sys.argv[1]), steps=10)
-image = probe.policy.config.image_features
-w = LeRobotDiffusion(Path(sys.argv[1]), steps=10, cameras=("rgb",)) if image else probe
+w = LeRobotDiffusion(Path(sys.argv[1]), steps=10)
+image = w.policy.config.image_features
 hw = tuple(next(iter(image.values())).shape[1:]) if image else ()
 rng = np.random.default_rng(0)
 worst = {"start": 0.0, "history": 0.0}

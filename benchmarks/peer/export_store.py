@@ -20,6 +20,7 @@ action mode, observation groups) and which store keys feed which feature.
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -64,35 +65,30 @@ def export_push_cube(store: EpisodeStore, out: Path, action_key: str, rgb: bool 
     or with ``rgb`` the EE position and the RGB camera dpkit's image policy sees."""
     if rgb and "rgb" not in store.keys:
         raise SystemExit(f"error: --rgb: {store.path} has no 'rgb' images (record with --obs state,rgb)")
-    keys = ["ee_pos", "rgb" if rgb else "cube_pose", action_key]
-    first = store.episode(0, keys)
-    features = {"observation.state": ("float32", (first["ee_pos"].shape[1],))}
-    if rgb:
-        features["observation.image"] = ("image", tuple(int(s) for s in first["rgb"].shape[1:]))
+    key = "rgb" if rgb else "cube_pose"          # the store key of the second feature
+    first = store.episode(0, ["ee_pos", key, action_key])
+    if rgb:        # the second feature: the camera, or the cube features
+        name, label = "observation.image", "rgb"
+        feature = ("image", tuple(int(s) for s in first["rgb"].shape[1:]))
+        convert = partial(np.asarray, dtype=np.uint8)
     else:
-        features["observation.environment_state"] = ("float32", (4,))
-    features["action"] = ("float32", (first[action_key].shape[1],))
+        name, label = "observation.environment_state", "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"
+        feature = ("float32", (4,))
+        convert = partial(lowdim_feature, "cube_pose")
+    features = {"observation.state": ("float32", (first["ee_pos"].shape[1],)), name: feature,
+                "action": ("float32", (first[action_key].shape[1],))}
     writer = V3Writer(out, float(store.attrs["env_config"]["control_hz"]), features,
                       robot_type="franka_panda_pybullet")
     for i in range(store.n_episodes):
-        ep = store.episode(i, keys)
-        arrays = {"observation.state": ep["ee_pos"].astype(np.float32), "action": ep[action_key].astype(np.float32)}
-        if rgb:
-            arrays["observation.image"] = np.asarray(ep["rgb"], np.uint8)
-        else:
-            arrays["observation.environment_state"] = lowdim_feature("cube_pose", ep["cube_pose"])
-        writer.add_episode(arrays, "push the cube to the target")
+        ep = store.episode(i, ["ee_pos", key, action_key])
+        writer.add_episode({"observation.state": ep["ee_pos"].astype(np.float32), name: convert(ep[key]),
+                            "action": ep[action_key].astype(np.float32)}, "push the cube to the target")
     writer.close()
-    inputs = {"observation.state": "ee_pos"}
-    if rgb:
-        inputs["observation.image"] = "rgb"
-    else:
-        inputs["observation.environment_state"] = "cube_pose (x, y, sin 4 yaw, cos 4 yaw)"
-    peer = {"action_key": action_key, "frames": writer.frames, "inputs": inputs,
+    peer = {"action_key": action_key, "frames": writer.frames, "inputs": {"observation.state": "ee_pos", name: label},
             "meta": {"env_config": store.attrs["env_config"], "action_mode": store.attrs.get("action_mode"),
                      "policy_config": {"obs": ["rgb" if rgb else "state"]}, "kind": "lerobot-diffusion"}}
     if rgb:
-        peer["image_shapes"] = {"rgb": list(features["observation.image"][1])}
+        peer["image_shapes"] = {"rgb": list(feature[1])}
     return peer
 
 

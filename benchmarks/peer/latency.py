@@ -39,10 +39,11 @@ here = Path(__file__).resolve().parent
 lr_python = os.environ.get("LEROBOT_PYTHON", "/work/lerobot-venv/bin/python")
 ckpt = args.lerobot_run / "checkpoints" / "last" / "pretrained_model"
 env = {**os.environ, "PYTHONPATH": str(here.parents[1] / "src")}
-cameras = image_shapes(read_peer(args.dataset))
+peer = read_peer(args.dataset)
+cameras = image_shapes(peer)
 obs = {k: (np.full((1, 2, *shape), 90, np.uint8) if k in cameras
            else np.full((1, 2, *shape), 0.4 if k == "ee_pos" else 0.3, np.float32))
-       for k, shape in obs_shapes(read_peer(args.dataset)).items()}
+       for k, shape in obs_shapes(peer).items()}
 
 
 def timed(fn, k, served=None):

@@ -38,7 +38,7 @@ from lerobot.policies.factory import make_pre_post_processors  # noqa: E402
 
 from dpkit.policy.features import lowdim_feature  # noqa: E402
 from dpkit.serve.adapter import description, serve_policy  # noqa: E402
-from peer_meta import image_shapes, is_gym, obs_shapes, read_peer  # noqa: E402  (this folder)
+from peer_meta import is_gym, obs_shapes, read_peer  # noqa: E402  (this folder)
 
 
 def env_state(cube_pose) -> np.ndarray:
@@ -53,14 +53,14 @@ class LeRobotDiffusion:
     obs_keys = ("ee_pos", "cube_pose")
     image_keys = ()
 
-    def __init__(self, path: Path, steps: int, inputs: dict | None = None, cameras=()):
+    def __init__(self, path: Path, steps: int, inputs: dict | None = None):
         self.inputs = inputs            # gym store: feature -> [store keys], else the push-cube mapping
         if inputs:
             self.obs_keys = tuple(inputs["observation.state"]) + tuple(inputs["observation.environment_state"])
-        if cameras:                     # an image policy: EE position + camera frames
-            self.image_keys = tuple(cameras)
-            self.obs_keys = ("ee_pos",) + self.image_keys
         self.policy = DiffusionPolicy.from_pretrained(str(path))
+        if self.policy.config.image_features and not inputs:    # an image policy: EE position + the camera
+            self.image_keys = ("rgb",)
+            self.obs_keys = ("ee_pos", "rgb")
         self.policy.eval()
         self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=str(path))
         c = self.policy.config
@@ -81,10 +81,9 @@ class LeRobotDiffusion:
             batch = {f: torch.from_numpy(np.concatenate([np.asarray(obs[k], np.float32) for k in keys], -1))
                      for f, keys in self.inputs.items()}
         elif self.image_keys:
-            batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32))}
-            for name in self.image_keys:     # one camera, LeRobot's feature observation.image
-                frames = torch.from_numpy(np.ascontiguousarray(obs[name]))
-                batch["observation.image"] = frames.permute(0, 1, 4, 2, 3).float() / 255.0
+            frames = torch.from_numpy(np.ascontiguousarray(obs["rgb"]))     # LeRobot's observation.image
+            batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
+                     "observation.image": frames.permute(0, 1, 4, 2, 3).float() / 255.0}
         else:
             batch = {"observation.state": torch.from_numpy(np.asarray(obs["ee_pos"], np.float32)),
                      "observation.environment_state": torch.from_numpy(env_state(obs["cube_pose"]))}
@@ -117,8 +116,8 @@ def main():
     if args.threads:
         torch.set_num_threads(args.threads)
     peer = read_peer(args.dataset)
-    cameras = image_shapes(peer)
-    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if is_gym(peer) else None, cameras)
+    policy = LeRobotDiffusion(args.checkpoint, args.steps, peer["inputs"] if is_gym(peer) else None)
+    cameras = policy.image_keys
     shapes = obs_shapes(peer)
     zeros = {k: np.zeros((1, policy.n_obs_steps, *v), np.uint8 if k in cameras else np.float32)
              for k, v in shapes.items()}

@@ -109,10 +109,6 @@ class EvalConfig:
         if self.remote and self.sampler:
             raise DpkitError("--sampler applies to checkpoints, not to --remote policies "
                              "(start dpkit serve with --sampler)")
-        if self.remote and self.samples != 1:
-            raise DpkitError("--samples applies to checkpoints, not to --remote policies")
-        if not 1 <= self.samples <= 64:
-            raise DpkitError(f"--samples must be in 1..64, got {self.samples}")
         if self.remote_timeout_s <= 0:
             raise DpkitError("remote_timeout_s must be positive")
         if not self.out:
@@ -134,7 +130,11 @@ class EvalConfig:
             load_profile(self.latency_profile or "rtx3080-seed")      # a bad name or file fails here, in one line
         if any(k < 1 for k in self.steps):
             raise DpkitError("steps must be positive")
-        from dpkit.policy.base import EXECUTIONS, resolve_device
+        from dpkit.policy.base import EXECUTIONS, MAX_SAMPLES, resolve_device
+        if self.remote and self.samples != 1:
+            raise DpkitError("--samples applies to checkpoints, not to --remote policies")
+        if not 1 <= self.samples <= MAX_SAMPLES:
+            raise DpkitError(f"--samples must be in 1..{MAX_SAMPLES}, got {self.samples}")
         resolve_device(self.device)            # a bad name or a missing GPU fails here, in one line
         from dpkit.policy.base import check_engine, check_precision
         self.precision = check_precision(self.precision)

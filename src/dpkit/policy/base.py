@@ -51,6 +51,7 @@ from dpkit.config import DpkitError
 
 
 EXECUTIONS = ("sync", "async", "rtc")
+MAX_SAMPLES = 64                 # chunks per call at most (Policy.set_samples)
 
 
 PRECISIONS = ("fp32", "bf16", "fp16")

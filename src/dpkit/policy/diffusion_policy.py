@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from dpkit.config import DpkitError, from_dict, to_dict
-from dpkit.policy.base import Policy, autocast, check_engine, check_precision
+from dpkit.policy.base import MAX_SAMPLES, Policy, autocast, check_engine, check_precision
 from dpkit.policy.checkpoint import nonfinite_key, read_meta, read_weights, resolve, save_policy, weights_crc
 from dpkit.policy.config import PolicyConfig
 from dpkit.policy.diffusion import DiffusionModel
@@ -114,7 +114,6 @@ class DiffusionPolicy(Policy):
         return self
 
     supports_guidance = True
-    MAX_SAMPLES = 64
 
     def set_samples(self, n: int) -> "DiffusionPolicy":
         """Sample ``n`` chunks per call from the row's own generator, one after another, and
@@ -122,8 +121,8 @@ class DiffusionPolicy(Policy):
         over the others, to the rest. It keeps one real sample (a mean of two modes would be
         neither) and favours the mode most samples agree on; ``n`` = 1 is plain sampling."""
         n = int(n)
-        if not 1 <= n <= self.MAX_SAMPLES:
-            raise DpkitError(f"samples must be in 1..{self.MAX_SAMPLES}, got {n}")
+        if not 1 <= n <= MAX_SAMPLES:
+            raise DpkitError(f"samples must be in 1..{MAX_SAMPLES}, got {n}")
         self.samples = n
         return self
 
