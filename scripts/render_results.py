@@ -713,7 +713,8 @@ def _claims_5_1(root: Path) -> list[tuple]:
     plain = ("segmentation ≈ RGB in distribution (Table 5.1)", "72.3 vs 71.0 %",
              f"{ms('seg-k10', 'eval-plain')} vs {ms('rgb-k10', 'eval-plain')} (paired p = {_p(p)})", n, recipe,
              "yes: level within the noise" if p >= 0.05 else "**no**: they differ")
-    return (rows or [plain]) + [
+    # the 3-seed colour-shift row stands beside the current defaults' until those have 3 seeds too
+    return rows + ([plain] if len(docs) < 3 else []) + [
             ("segmentation keeps its success under a lighting change (§5.2)", "–",
              f"RGB {ms('rgb-k10', 'eval-plain')} → {ms('rgb-k10', 'eval-lighting')} (p = {_p(lost['rgb-k10'])}), "
              f"segmentation {ms('seg-k10', 'eval-plain')} → {ms('seg-k10', 'eval-lighting')}"

@@ -127,23 +127,31 @@ def test_table_5_1_pairs_rgb_and_segmentation_and_the_claim_moves_to_it(tmp_path
     import json
     root = _copy(tmp_path)
     res = root / "benchmarks" / "results"
+    for published in res.glob("table-5.1-defaults-small*.json"):       # start from none published
+        published.unlink()
     with pytest.raises(SystemExit, match="table-5.1-defaults-small.json is missing"):
         render.table_5_1(root)
     before = next(line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line)
     assert "ε, relative actions" in before                               # the colour-shift run until then
-    for seed, (a, b) in enumerate(((6, 8), (7, 10))):
+    def publish(seed, a, b):
         pols = [{"name": n, "successes": k, "episodes": 10, "success_rate": k / 10, "train_seconds": 3000.0 + seed,
                  "episode_success": "1" * k + "0" * (10 - k)} for n, k in (("RGB-K10", a), ("segmentation-K10", b))]
         doc = {"vars": {"seed": seed}, "evaluations": {"k10": {"policies": pols}}}
         (res / ("table-5.1-defaults-small.json" if seed == 0 else f"table-5.1-defaults-small-seed{seed}.json")
          ).write_text(json.dumps(doc))
+    publish(0, 6, 8)
+    publish(1, 7, 10)
     table = render.table_5_1(root)
     assert "| success at K = 10, mean ± sd of 2 training seeds (0, 1) | 65.0 ± 7.1 (60.0, 70.0) | 90.0 ± 14.1 (80.0, 100.0) |" in table
     assert "| episodes won alone, all seeds paired (McNemar p = 0.062) | 0 | 5 | – |" in table
     assert "| training time per seed (s) | 3000, 3001 | 3000, 3001 | – |" in table
     row = next(line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line)
     assert "90.0 ± 14.1 % vs 65.0 ± 7.1 %" in row and "| 2 | current defaults | yes: level within the noise |" in row
-    assert sum("in distribution (Table 5.1)" in line for line in render.claims(root).splitlines()) == 1
+    rows = [line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line]
+    assert len(rows) == 2 and "ε, relative actions" in rows[1]          # the 3-seed row stays beside 2 seeds
+    publish(2, 7, 7)
+    rows = [line for line in render.claims(root).splitlines() if "in distribution (Table 5.1)" in line]
+    assert len(rows) == 1 and "| 3 | current defaults |" in rows[0]      # ... and goes once 3 seeds stand
 
 
 def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(tmp_path):
