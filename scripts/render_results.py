@@ -470,6 +470,32 @@ def table_5_1(root: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def rgb_goal(root: Path) -> str:
+    """Issue 27's RGB goal (docs/policy.md): Table 5.1's RGB policy on the current defaults,
+    each training seed on its 500 episodes, its training time and failures, the verdict."""
+    docs = _by_seed(root, "table-5.1-defaults-small", required=True)
+    pols = [_flat(d)["RGB-K10"] for d in docs]
+    modes = ("still pushing", "near miss", "overshot")
+    lines = ["| training seed | success at K = 10 [95 % CI] | training [min] | failures | "
+             + " / ".join(modes) + " / other |", "|---|---|---|---|---|"]
+    for d, p in zip(docs, pols):
+        counts = p["failure_modes"]["counts"]
+        other = p["failure_modes"]["failures"] - sum(counts[m] for m in modes)
+        lines.append(f"| {d['vars']['seed']} | {_ci(p)} | {p['train_seconds'] / 60:.1f} | "
+                     f"{p['failure_modes']['failures']} | {' / '.join(str(counts[m]) for m in modes)} / {other} |")
+    if len(pols) > 1:
+        lines.append(f"| mean ± sd; pooled | {_over_seeds([p['success_rate'] for p in pols])}; {_ci(_pool(pols))} "
+                     "| | | |")
+    low, slow = min(p["success_rate"] for p in pols), max(p["train_seconds"] for p in pols)
+    verdict = [("≥ 85 % on each of at least 2 training seeds", low >= 0.85 and len(pols) >= 2,
+                f"{len(pols)} seed{'s' if len(pols) > 1 else ''}, lowest {_pct(low)} %"),
+               ("training ≤ 60 min", slow <= 3600, f"longest {slow / 60:.1f} min")]
+    lines.append("")
+    lines.append("Goal: " + "; ".join(f"{what}: {'met' if ok else 'missed'} ({fig})" for what, ok, fig in verdict)
+                 + ".")
+    return "\n".join(lines) + "\n"
+
+
 def table_5_2(root: Path) -> str:
     """docs/results.md's Table 5.2 on the current defaults: each training seed's file
     (table-5.2-small.json, -seedN.json), smooth vs grid with the scores beside."""
@@ -932,6 +958,7 @@ RENDERERS = {"defaults-ablation": ablation("defaults_ablation.json"),
              "table-5.5": table_5_5,
              "quality-stores": quality_stores,
              "table-5.1": table_5_1,
+             "rgb-goal": rgb_goal,
              "table-5.2": table_5_2,
              "table-5.4": table_5_4,
              "claims": claims,

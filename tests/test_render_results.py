@@ -154,6 +154,35 @@ def test_table_5_1_pairs_rgb_and_segmentation_and_the_claim_moves_to_it(tmp_path
     assert len(rows) == 1 and "| 3 | current defaults |" in rows[0]      # ... and goes once 3 seeds stand
 
 
+def test_the_rgb_goal_reads_each_seeds_rgb_policy_of_table_5_1_and_judges_it(tmp_path):
+    import json
+    res = tmp_path / "benchmarks" / "results"
+    res.mkdir(parents=True)
+    with pytest.raises(SystemExit, match="table-5.1-defaults-small.json is missing"):
+        render.rgb_goal(tmp_path)
+
+    def publish(seed, k, seconds):
+        fails = 10 - k          # one near miss, then one left the cube, the rest still pushing
+        modes = {"untouched": 0, "near miss": min(fails, 1), "overshot": 0, "left the cube": int(fails >= 2),
+                 "stuck at the cube": 0, "still pushing": max(fails - 2, 0), "crashed": 0}
+        pols = [{"name": n, "successes": k, "episodes": 10, "success_rate": k / 10, "ci95": [0.5, 0.95],
+                 "train_seconds": seconds, "episode_success": "1" * k + "0" * (10 - k),
+                 "failure_modes": {"counts": modes, "failures": 10 - k}} for n in ("RGB-K10", "segmentation-K10")]
+        name = "table-5.1-defaults-small.json" if seed == 0 else f"table-5.1-defaults-small-seed{seed}.json"
+        (res / name).write_text(json.dumps({"vars": {"seed": seed}, "evaluations": {"k10": {"policies": pols}}}))
+    publish(0, 9, 3000.0)
+    table = render.rgb_goal(tmp_path)
+    assert "| 0 | 90.0 [50.0, 95.0] | 50.0 | 1 | 0 / 1 / 0 / 0 |" in table
+    assert "at least 2 training seeds: missed (1 seed, lowest 90.0 %)" in table     # one seed is not enough
+    publish(1, 6, 3700.0)
+    table = render.rgb_goal(tmp_path)
+    assert "| 1 | 60.0 [50.0, 95.0] | 61.7 | 4 | 2 / 1 / 0 / 1 |" in table
+    assert "| mean ± sd; pooled | 75.0 ± 21.2 (90.0, 60.0); 75.0 [" in table
+    assert "missed (2 seeds, lowest 60.0 %); training ≤ 60 min: missed (longest 61.7 min)." in table
+    publish(1, 9, 3500.0)
+    assert "met (2 seeds, lowest 90.0 %); training ≤ 60 min: met (longest 58.3 min)." in render.rgb_goal(tmp_path)
+
+
 def test_table_5_4_keeps_each_student_over_its_own_teacher_and_checks_the_goals(tmp_path):
     import json
     res = tmp_path / "benchmarks" / "results"
