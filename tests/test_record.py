@@ -141,3 +141,39 @@ def test_cli_refuses_bad_stores(tmp_path, capsys):
     (store2 / "data" / "ee_pos" / "zarr.json").write_text("garbage")
     code, _, err = run_cli(["info", str(store2)], capsys)
     assert code == 2 and "cannot read" in err and len(err.strip().splitlines()) == 1
+
+
+def test_even_starts_spread_over_the_region_where_random_ones_may_thin_a_band():
+    from dpkit.record.starts import even_start
+    region = ((0.28, 0.40), (-0.35, 0.35))
+    pts = np.array([even_start(0, i, *region) for i in range(199)])
+    assert (pts[:, 0] >= 0.28).all() and (pts[:, 0] <= 0.40).all() and (pts[:, 1] >= -0.35).all()
+    assert np.array_equal(pts, [even_start(0, i, *region) for i in range(199)])             # seeded
+    assert not np.allclose(pts, [even_start(1, i, *region) for i in range(199)])            # another seed, another set
+    for axis, (lo, hi) in enumerate(region):                  # 7 bands along each axis: each within 3 of its share
+        counts = np.histogram(pts[:, axis], bins=7, range=(lo, hi))[0]
+        assert np.abs(counts - 199 / 7).max() <= 3, (axis, counts)
+    grid = np.histogram2d(pts[:, 0], pts[:, 1], bins=(3, 7), range=region)[0]            # and jointly: no thin cell
+    assert grid.min() >= 0.75 * 199 / 21, grid
+
+
+def test_an_even_recording_starts_each_attempt_at_its_point_and_logs_it(tmp_path):
+    from dpkit.record.starts import even_start
+    path = tmp_path / "even.zarr"
+    cfg = RecordConfig(out=str(path), episodes=3, seed=4, workers=1, starts="even", keep_failed=True,
+                       env=PushCubeConfig(max_steps=5), progress=False)
+    record(cfg)
+    record(cfg)                                                  # appending continues the sequence
+    store = EpisodeStore.open(path)
+    for i in range(6):
+        first = store.episode(i)["cube_pose"][0]
+        assert np.allclose(first[:2], even_start(4, i, cfg.env.start_x, cfg.env.start_y), atol=1e-4), i
+    assert [r["starts"] for r in store.attrs["recordings"]] == ["even", "even"]
+
+
+def test_unknown_starts_and_even_teleop_are_one_line(tmp_path, capsys):
+    code, _, err = run_cli(["record", "--out", str(tmp_path / "x.zarr"), "--starts", "sobol"], capsys)
+    assert code == 2 and "unknown --starts 'sobol'" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["record", "--out", str(tmp_path / "y.zarr"), "--starts", "even",
+                            "--expert", "teleop-mouse"], capsys)
+    assert code == 2 and "teleop" in err and len(err.strip().splitlines()) == 1

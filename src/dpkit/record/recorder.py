@@ -25,6 +25,7 @@ from dpkit.seeding import episode_seed
 from dpkit.record.grid import GridExpert
 from dpkit.record.session import STRATEGIES, log_session, next_attempt, open_or_create, record_step
 from dpkit.record.smooth import SmoothExpert
+from dpkit.record.starts import STARTS, even_start
 
 SCRIPTED = ("smooth", "grid", "fast")
 TELEOP = ("teleop-sliders", "teleop-mouse")
@@ -47,6 +48,7 @@ class RecordConfig:
     workers: int = 0            # 0: one per CPU core
     keep_failed: bool = False
     jitter: float = 0.0         # std (m) of Gaussian noise on each commanded EE target: a shaky, teleop-like hand
+    starts: str = "random"      # random (the env's own draw) | even (a shifted Halton set over the start region)
     variant: str = "push"       # push | time-critical (sets the env defaults below)
     vary: tuple[str, ...] = ()  # per-episode variations (augmentation), e.g. colour-shift,cube_size=random
     env: PushCubeConfig = field(default_factory=PushCubeConfig)
@@ -68,6 +70,10 @@ class RecordConfig:
             raise DpkitError(f"--jitter {self.jitter}: expected a std in metres between 0 and 0.05")
         if self.jitter and self.expert not in SCRIPTED:
             raise DpkitError("--jitter shakes a scripted expert's hand; a teleop recording has a real one")
+        if self.starts not in STARTS:
+            raise DpkitError(f"unknown --starts '{self.starts}' (known: {', '.join(STARTS)})")
+        if self.starts != "random" and self.expert not in SCRIPTED:
+            raise DpkitError("--starts even places a scripted expert's cube; a teleop session resets its own")
         check_seed(self.seed, "--seed")
         check_workers(self.workers, "--workers")
         self.env.obs = tuple(self.obs)
@@ -95,14 +101,15 @@ def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
     raise DpkitError(f"'{name}' is not a scripted expert")
 
 
-def run_expert_episode(env, expert_name: str, seed: int, jitter: float = 0.0) -> tuple[dict[str, np.ndarray], dict]:
+def run_expert_episode(env, expert_name: str, seed: int, jitter: float = 0.0,
+                       start: tuple[float, float] | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """One episode of a scripted expert; returns the step arrays and episode facts.
-    ``jitter`` > 0 adds Gaussian noise of that std (m) to each commanded EE target, drawn
+    ``start``: the cube's (x, y) (else the env draws it from the seed). ``jitter`` > 0 adds Gaussian noise of that std (m) to each commanded EE target, drawn
     from its own generator of the episode seed (the expert's own draws stay as they were);
     the store records the shaken target, which is what the robot was told to do."""
     rng = np.random.default_rng(seed)
     shake = np.random.default_rng([seed, 1]) if jitter > 0 else None
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=None if start is None else {"cube_xy": start})
     expert = make_expert(expert_name, env.cfg, rng)
     expert.reset(obs)
     steps: dict[str, list] = {}
@@ -136,11 +143,11 @@ def _worker_init(env_cfg: dict) -> None:
         _WORKER_ERROR = f"{type(exc).__name__}: {exc}"
 
 
-def _worker_run(job: tuple[str, int, int, float]):
+def _worker_run(job: tuple[str, int, int, float, tuple[float, float] | None]):
     if _WORKER_ERROR is not None:
         raise RuntimeError(f"recording worker failed to start: {_WORKER_ERROR}")
-    expert, seed, index, jitter = job
-    arrays, facts = run_expert_episode(_WORKER_ENV, expert, seed, jitter)
+    expert, seed, index, jitter, start = job
+    arrays, facts = run_expert_episode(_WORKER_ENV, expert, seed, jitter, start)
     return index, seed, arrays, facts
 
 
@@ -155,8 +162,16 @@ def _attempts(pool, cfg: RecordConfig, first: int, n: int):
     """The results of attempts ``first .. first + n - 1``, in order; the jobs are made
     ``JOBS_AT_ONCE`` at a time (``Pool.imap`` takes in its whole input at once)."""
     for lo in range(first, first + n, JOBS_AT_ONCE):
-        jobs = [(cfg.expert, episode_seed(cfg.seed, i), i, cfg.jitter) for i in range(lo, min(lo + JOBS_AT_ONCE, first + n))]
+        jobs = [(cfg.expert, episode_seed(cfg.seed, i), i, cfg.jitter, _start(cfg, i))
+                for i in range(lo, min(lo + JOBS_AT_ONCE, first + n))]
         yield from (pool.imap(_worker_run, jobs, chunksize=1) if pool else map(_worker_run, jobs))
+
+
+def _start(cfg: RecordConfig, index: int) -> tuple[float, float] | None:
+    """The cube's start of attempt ``index`` (None: the env's reset draws it)."""
+    if cfg.starts == "even":
+        return even_start(cfg.seed, index, cfg.env.start_x, cfg.env.start_y)
+    return None
 
 
 def record(cfg: RecordConfig) -> dict:
@@ -215,7 +230,7 @@ def _record_into(store, cfg: RecordConfig, tqdm) -> dict:
         lo, hi = wilson_interval(succeeded, attempts)
         session = {"expert": cfg.expert, "seed": cfg.seed, "first_attempt": start, "attempts": attempts,
                    "successes": succeeded, "kept": kept, "strategies": counts, "vary": list(cfg.env.vary),
-                   "jitter": cfg.jitter, "versions": versions()}
+                   "jitter": cfg.jitter, "starts": cfg.starts, "versions": versions()}
         log_session(store, cfg, start, attempts, session)
     if kept < cfg.episodes:
         raise DpkitError(f"expert '{cfg.expert}' succeeded only {succeeded} times in {attempts} attempts; "
