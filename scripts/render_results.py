@@ -109,6 +109,11 @@ def _peer(root: Path, results: str, latency: str, dpkit_label: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _goal(verdict: list[tuple[str, bool, str]]) -> str:
+    """The goal line under a table: each (what, met?, figure) as "what: met|missed (figure)"."""
+    return "Goal: " + "; ".join(f"{what}: {'met' if ok else 'missed'} ({fig})" for what, ok, fig in verdict) + "."
+
+
 def state_goal(root: Path) -> str:
     """Issue 27's state goal: each training seed on 500 episodes, its training time, the verdict."""
     d = _load(root, "state_goal.json")
@@ -123,10 +128,7 @@ def state_goal(root: Path) -> str:
     verdict = [("each seed ≥ 90 %", low >= 0.9, f"lowest {_pct(low)} %"),
                ("spread ≤ 5 points", r["spread"] <= 0.05, f"{_pct(r['spread'])} points"),
                ("training ≤ 20 min", slow <= 1200, f"longest {slow / 60:.1f} min")]
-    lines.append("")
-    lines.append("Goal: " + "; ".join(f"{what}: {'met' if ok else 'missed'} ({fig})" for what, ok, fig in verdict)
-                 + ".")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + ["", _goal(verdict)]) + "\n"
 
 
 def _pool(pols: list[dict]) -> dict:
@@ -490,10 +492,7 @@ def rgb_goal(root: Path) -> str:
     verdict = [("≥ 85 % on each of at least 2 training seeds", low >= 0.85 and len(pols) >= 2,
                 f"{len(pols)} seed{'s' if len(pols) > 1 else ''}, lowest {_pct(low)} %"),
                ("training ≤ 60 min", slow <= 3600, f"longest {slow / 60:.1f} min")]
-    lines.append("")
-    lines.append("Goal: " + "; ".join(f"{what}: {'met' if ok else 'missed'} ({fig})" for what, ok, fig in verdict)
-                 + ".")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + ["", _goal(verdict)]) + "\n"
 
 
 def table_5_2(root: Path) -> str:

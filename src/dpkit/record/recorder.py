@@ -104,9 +104,10 @@ def make_expert(name: str, cfg: PushCubeConfig, rng: np.random.Generator):
 def run_expert_episode(env, expert_name: str, seed: int, jitter: float = 0.0,
                        start: tuple[float, float] | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """One episode of a scripted expert; returns the step arrays and episode facts.
-    ``start``: the cube's (x, y) (else the env draws it from the seed). ``jitter`` > 0 adds Gaussian noise of that std (m) to each commanded EE target, drawn
-    from its own generator of the episode seed (the expert's own draws stay as they were);
-    the store records the shaken target, which is what the robot was told to do."""
+    ``start``: the cube's (x, y) (else the env draws it from the seed). ``jitter`` > 0 adds
+    Gaussian noise of that std (m) to each commanded EE target, drawn from its own generator
+    of the episode seed (the expert's own draws stay as they were); the store records the
+    shaken target, which is what the robot was told to do."""
     rng = np.random.default_rng(seed)
     shake = np.random.default_rng([seed, 1]) if jitter > 0 else None
     obs, info = env.reset(seed=seed, options=None if start is None else {"cube_xy": start})

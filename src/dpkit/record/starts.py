@@ -29,7 +29,8 @@ def radical_inverse(index: int, base: int) -> float:
     return value
 
 
-def even_start(seed: int, index: int, start_x: tuple[float, float], start_y: tuple[float, float]) -> tuple[float, float]:
+def even_start(seed: int, index: int, start_x: tuple[float, float],
+               start_y: tuple[float, float]) -> tuple[float, float]:
     """The cube's (x, y) start of attempt ``index`` of an ``even`` recording seeded ``seed``."""
     shift = np.random.default_rng([int(seed), 0x5747]).random(2)
     u = (radical_inverse(index + 1, 2) + shift[0]) % 1.0
