@@ -4,9 +4,10 @@
 #   dpkit experiment experiments/table-5.1-defaults.yaml --size small --out runs/table-5.1-defaults-small --publish benchmarks/results
 #   dpkit experiment experiments/table-5.1-defaults.yaml --size small --set seed=1 --out runs/table-5.1-defaults-small-seed1 --publish benchmarks/results
 #   (and seed=2): the same demonstrations and evaluation episodes, another training seed.
-# Cost here (2 cores): the recording ~15 min, each 15 000-step image training ~55 min (about
-# 290 samples/s), each 500-episode image evaluation ~25 min (rendering) -> about 3 h per
-# training seed; meant for a GPU machine (--size full) or a long CPU run.
+# Cost here (2 cores, AVX-512 EPYC): the recording ~15 min (once: every training seed records
+# with seed 0, so a copy of seed 0's smooth.zarr in OUT skips it), each 15 000-step image
+# training 50-53 min (about 300 samples/s), each 500-episode image evaluation 7-8 min -> about
+# 2 h per training seed; meant for a GPU machine (--size full) or a long CPU run.
 name: table-5.1-defaults
 sizes:
   small: {seed: 0, demos: 199, preset: tiny, train_steps: 15000, episodes: 500, workers: 2}
